@@ -1,0 +1,1 @@
+"""One module per ``vehrecon`` subcommand, each with ``register(subparsers)``."""

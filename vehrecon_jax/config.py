@@ -1,0 +1,261 @@
+"""Configuration: frozen dataclasses, one section per stage, loaded from TOML and validated.
+
+A config file holds any subset of the sections below; missing keys take the defaults (the
+paper's parameters). Unknown keys and wrongly typed values raise
+:class:`~vehrecon_jax.errors.InputError` naming the file and the dotted key, e.g.
+``full.toml: [smc].n_particles: expected int, got str 'many'``.
+
+Configs are hashable, so they can be static arguments of jitted functions.
+Each stage receives only its own section; no stage module imports this one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import types
+import typing
+from pathlib import Path
+from typing import Any
+
+from vehrecon_jax.errors import InputError
+
+
+def _positive(name: str, value) -> None:
+    if not value > 0:
+        raise ValueError(f"{name} must be positive, got {value!r}")
+
+
+def _choice(name: str, value, choices) -> None:
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(choices)}; got {value!r}")
+
+
+
+@dataclasses.dataclass(frozen=True)
+class StereoConfig:
+    """Dense matching (paper: ELAS; default here OpenCV SGBM, see DESIGN.md)."""
+
+    matcher: str = "sgbm"  # "sgbm" | "elas"
+    num_disparities: int = 128
+    block_size: int = 5
+    uniqueness_ratio: int = 10
+    speckle_window_size: int = 100
+    speckle_range: int = 2
+    left_right_max_diff: float = 1.0
+    sigma_disparity_px: float = 1.0
+
+    def __post_init__(self):
+        _choice("matcher", self.matcher, ("sgbm", "elas"))
+        _positive("num_disparities", self.num_disparities)
+        if self.num_disparities % 16:
+            raise ValueError("num_disparities must be a multiple of 16")
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneConfig:
+    """Ground plane and free-space grid (paper, "Scene layout")."""
+
+    ransac_iterations: int = 500
+    ransac_inlier_m: float = 0.10
+    prior_camera_height_m: float = 1.65
+    max_plane_tilt_deg: float = 15.0
+    cell_size_m: float = 0.25  # l_Phi
+    grid_range_m: float = 60.0
+    max_vehicle_points: int = 2000
+
+    def __post_init__(self):
+        _positive("ransac_iterations", self.ransac_iterations)
+        _positive("cell_size_m", self.cell_size_m)
+        _positive("max_vehicle_points", self.max_vehicle_points)
+
+
+@dataclasses.dataclass(frozen=True)
+class ShapeConfig:
+    """Active Shape Model (paper, "Subcategory-aware shape prior"; n_s = 3)."""
+
+    asm_path: str = ""  # empty: the template-learned default shipped with the package
+    n_components: int = 3
+
+    def __post_init__(self):
+        _positive("n_components", self.n_components)
+
+
+@dataclasses.dataclass(frozen=True)
+class EnergyConfig:
+    """Which terms are on and their relative weights (paper default: all 1)."""
+
+    variant: str = "full"
+    w_3d: float = 1.0
+    w_keypoint: float = 1.0
+    w_wireframe: float = 1.0
+    w_position: float = 1.0
+    w_orientation: float = 1.0
+    w_shape: float = 1.0
+    sigma_model_m: float = 0.10  # sigma_M, ASM generalisation error
+    heatmap_size: int = 56  # resolution the energies sample heatmaps at
+
+    def __post_init__(self):
+        _choice("variant", self.variant, VARIANTS)
+        _positive("sigma_model_m", self.sigma_model_m)
+        _positive("heatmap_size", self.heatmap_size)
+
+
+@dataclasses.dataclass(frozen=True)
+class SMCConfig:
+    """Sequential Monte Carlo (paper, "Inference"; n_p = 200, n_it = 10, n_b = 10)."""
+
+    n_particles: int = 200
+    n_iterations: int = 10
+    n_seeds: int = 10
+    heading_interval_deg: float = 180.0
+    position_interval_m: float = 1.5
+    shape_interval: float = 3.0
+    shrink: float = 0.85
+    refine: bool = False
+    refine_steps: int = 50
+    refine_learning_rate: float = 0.01
+
+    def __post_init__(self):
+        for name in ("n_particles", "n_iterations", "n_seeds"):
+            _positive(name, getattr(self, name))
+        if self.n_particles % self.n_seeds:
+            raise ValueError("n_particles must be a multiple of n_seeds (equal offspring per seed)")
+        if not 0 < self.shrink <= 1:
+            raise ValueError("shrink must be in (0, 1]")
+
+
+@dataclasses.dataclass(frozen=True)
+class CNNConfig:
+    """Multi-branch CNN (paper, "Multi-branch CNN")."""
+
+    weights: str = ""  # empty: no CNN; the CNN terms fall back to uninformative observations
+    width: str = "narrow"  # "vgg19" | "narrow"
+    input_size: int = 224
+
+    def __post_init__(self):
+        _choice("width", self.width, ("vgg19", "narrow"))
+
+
+@dataclasses.dataclass(frozen=True)
+class DetectConfig:
+    """Where detections come from."""
+
+    source: str = "stereo"  # "stereo" | "labels" | a path to a detections file
+
+    def __post_init__(self):
+        if not self.source:
+            raise ValueError("source must not be empty")
+
+
+#: Ablation variants of the paper's "Test setup", plus gradient refinement.
+VARIANTS = ("base", "base_s", "base_s_p_o", "base_k_w", "full", "full_refine")
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    stereo: StereoConfig = StereoConfig()
+    scene: SceneConfig = SceneConfig()
+    shape: ShapeConfig = ShapeConfig()
+    energy: EnergyConfig = EnergyConfig()
+    smc: SMCConfig = SMCConfig()
+    cnn: CNNConfig = CNNConfig()
+    detect: DetectConfig = DetectConfig()
+    seed: int = 0
+
+
+def _check_type(value: Any, annotation: Any) -> bool:
+    if annotation is float:
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    if annotation is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if annotation is bool:
+        return isinstance(value, bool)
+    if annotation is str:
+        return isinstance(value, str)
+    origin = typing.get_origin(annotation)
+    if origin in (typing.Union, types.UnionType):
+        return any(_check_type(value, arg) for arg in typing.get_args(annotation))
+    if origin is tuple:
+        return isinstance(value, list | tuple)
+    return True
+
+
+def from_dict(cls, data: dict, source: str | Path | None = None, prefix: str = ""):
+    """Builds the dataclass ``cls`` from a nested dict, validating keys, types and values."""
+    if not isinstance(data, dict):
+        raise InputError(source, f"[{prefix or 'root'}]: expected a table, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in data.items():
+        dotted = f"{prefix}.{key}" if prefix else key
+        if key not in fields:
+            known = ", ".join(sorted(fields))
+            raise InputError(source, f"unknown key {_show(dotted)} (known here: {known})")
+        hint = hints[key]
+        if dataclasses.is_dataclass(hint):
+            kwargs[key] = from_dict(hint, value, source, dotted)
+            continue
+        if not _check_type(value, hint):
+            raise InputError(
+                source,
+                f"{_show(dotted)}: expected {getattr(hint, '__name__', hint)}, "
+                f"got {type(value).__name__} {value!r}",
+            )
+        kwargs[key] = float(value) if hint is float else value
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:
+        raise InputError(source, f"[{prefix or 'root'}]: {exc}") from None
+
+
+def _show(dotted: str) -> str:
+    section, _, key = dotted.rpartition(".")
+    return f"[{section}].{key}" if section else dotted
+
+
+def load_config(path: str | Path | None = None, overrides: dict | None = None) -> Config:
+    """Loads a TOML config (None: defaults), then applies ``overrides`` (a nested dict)."""
+    data: dict = {}
+    if path is not None:
+        path = Path(path)
+        if not path.is_file():
+            raise InputError(path, "config file does not exist")
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except tomllib.TOMLDecodeError as exc:
+            raise InputError(path, f"not valid TOML: {exc}") from None
+    for section, values in (overrides or {}).items():
+        if isinstance(values, dict):
+            data.setdefault(section, {}).update(values)
+        else:
+            data[section] = values
+    return from_dict(Config, data, path)
+
+
+def to_dict(config) -> dict:
+    return dataclasses.asdict(config)
+
+
+def dumps_toml(config: Config) -> str:
+    """Writes a config back as TOML (flat sections of scalars), for storing beside results."""
+    lines = []
+    top = {k: v for k, v in to_dict(config).items() if not isinstance(v, dict)}
+    for key, value in top.items():
+        lines.append(f"{key} = {_toml_value(value)}")
+    for section, values in to_dict(config).items():
+        if isinstance(values, dict):
+            lines.append(f"\n[{section}]")
+            lines.extend(f"{k} = {_toml_value(v)}" for k, v in values.items())
+    return "\n".join(lines) + "\n"
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(value)

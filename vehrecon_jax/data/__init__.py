@@ -1,0 +1,1 @@
+"""File formats and dataset access (KITTI object / stereo 2015 layouts)."""

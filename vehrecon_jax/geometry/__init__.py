@@ -1,0 +1,1 @@
+"""Geometry: stereo camera, ground frame G, vehicle frame V, KITTI label conversion."""
