@@ -1,0 +1,41 @@
+"""Viewpoint of the camera on a vehicle: the one place where its sign conventions live.
+
+The paper relates viewpoint and heading by ``vartheta = 180deg - theta - rho`` (Eq. OriViewpoint),
+rho being the direction of the ray to the vehicle. We pin it down as follows (all in G, angles
+counter-clockwise seen from above, i.e. positive to the left):
+
+- ``rho = atan2(t_y, t_x)``: azimuth of the ray from the camera foot (G's origin) to the vehicle.
+- viewpoint ``vartheta``: azimuth, in the vehicle frame V, of the direction from the vehicle to
+  the camera: ``vartheta = pi + rho - theta`` wrapped to [0, 2 pi). So ``vartheta = 0`` sees the
+  front head-on, ``pi/2`` the left side, ``pi`` the back, ``3 pi/2`` the right side.
+
+This equals the paper's formula when its rho is measured clockwise (``rho_paper = -rho``).
+The elevation is the angle under which the vehicle's origin sees the camera centre, which stands
+``camera_height`` above G's origin.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+
+def ray_azimuth(translation):
+    """``rho``: azimuth in G of the ray from the camera foot to the vehicle position."""
+    return jnp.arctan2(translation[..., 1], translation[..., 0])
+
+
+def viewpoint_azimuth(translation, heading):
+    """``vartheta = pi + rho - theta`` in [0, 2 pi)."""
+    return (jnp.pi + ray_azimuth(translation) - heading) % (2 * jnp.pi)
+
+
+def heading_from_viewpoint(viewpoint, translation):
+    """Inverse of :func:`viewpoint_azimuth`: ``theta = pi + rho - vartheta`` in [-pi, pi)."""
+    theta = jnp.pi + ray_azimuth(translation) - viewpoint
+    return (theta + jnp.pi) % (2 * jnp.pi) - jnp.pi
+
+
+def viewpoint_elevation(translation, camera_height):
+    """Elevation of the camera seen from the vehicle's origin: ``atan2(h, |t|)``."""
+    distance = jnp.sqrt(jnp.sum(translation**2, axis=-1) + 1e-12)
+    return jnp.arctan2(camera_height, distance)

@@ -1,0 +1,1 @@
+"""Subcategory-aware Active Shape Model: topology, templates, CAD import, learning, visibility."""
