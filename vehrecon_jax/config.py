@@ -34,22 +34,40 @@ def _choice(name: str, value, choices) -> None:
 
 @dataclasses.dataclass(frozen=True)
 class StereoConfig:
-    """Dense matching (paper: ELAS; default here OpenCV SGBM, see DESIGN.md)."""
+    """Dense matching (paper: ELAS; default here OpenCV SGBM, see DESIGN.md) and triangulation.
+
+    The SGBM defaults (pre-filter cap 15, uniqueness 15, speckle window 200) were chosen on KITTI
+    2015 frame 000046 (docs/benchmarks.md, "Stereo", where the untuned OpenCV-style settings are
+    reported beside them); P1/P2 are ``factor * channels * block_size**2`` as in OpenCV's sample.
+    """
 
     matcher: str = "sgbm"  # "sgbm" | "elas"
+    mode: str = "sgbm_3way"  # OpenCV StereoSGBM mode: "sgbm" | "sgbm_3way" | "hh" | "hh4"
+    min_disparity: int = 0
     num_disparities: int = 128
     block_size: int = 5
-    uniqueness_ratio: int = 10
-    speckle_window_size: int = 100
+    p1_factor: int = 8
+    p2_factor: int = 32
+    pre_filter_cap: int = 15
+    uniqueness_ratio: int = 15
+    speckle_window_size: int = 200
     speckle_range: int = 2
-    left_right_max_diff: float = 1.0
-    sigma_disparity_px: float = 1.0
+    left_right_max_diff: float = 1.0  # left-right consistency tolerance in pixels (< 0: off)
+    sigma_disparity_px: float = 1.0  # sigma_disp of the paper's error propagation
+    max_depth_m: float = 80.0  # points farther away (disparity below fB/80 ~ 5 px) are dropped
 
     def __post_init__(self):
         _choice("matcher", self.matcher, ("sgbm", "elas"))
+        _choice("mode", self.mode, ("sgbm", "sgbm_3way", "hh", "hh4"))
         _positive("num_disparities", self.num_disparities)
         if self.num_disparities % 16:
             raise ValueError("num_disparities must be a multiple of 16")
+        if self.block_size < 1 or self.block_size % 2 == 0:
+            raise ValueError(f"block_size must be odd and positive, got {self.block_size}")
+        if not 0 < self.p1_factor < self.p2_factor:
+            raise ValueError("need 0 < p1_factor < p2_factor (SGBM smoothness penalties)")
+        _positive("sigma_disparity_px", self.sigma_disparity_px)
+        _positive("max_depth_m", self.max_depth_m)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,16 +76,27 @@ class SceneConfig:
 
     ransac_iterations: int = 500
     ransac_inlier_m: float = 0.10
+    ransac_max_depth_m: float = 30.0  # only nearer points vote (their heights are accurate)
     prior_camera_height_m: float = 1.65
-    max_plane_tilt_deg: float = 15.0
+    camera_height_tolerance_m: float = 0.6  # accepted planes: |d - prior| <= this
+    max_plane_tilt_deg: float = 15.0  # accepted planes: angle(n, -y_C) <= this
+    ground_sigma_factor: float = 2.0  # ground point: |height| <= max(inlier, k * sigma_height)
+    object_max_height_m: float = 3.0  # object points higher than this (canopies) are not counted
     cell_size_m: float = 0.25  # l_Phi
-    grid_range_m: float = 60.0
+    grid_range_m: float = 60.0  # along x_G, from the camera foot
+    grid_lateral_m: float = 30.0  # along y_G, to each side
     max_vehicle_points: int = 2000
+    vehicle_cluster_cell_m: float = 0.3  # bird's-eye connectivity used to drop leaking points
+    seed: int = 0  # RANSAC sampling
 
     def __post_init__(self):
         _positive("ransac_iterations", self.ransac_iterations)
+        _positive("ransac_inlier_m", self.ransac_inlier_m)
         _positive("cell_size_m", self.cell_size_m)
+        _positive("grid_range_m", self.grid_range_m)
+        _positive("grid_lateral_m", self.grid_lateral_m)
         _positive("max_vehicle_points", self.max_vehicle_points)
+        _positive("vehicle_cluster_cell_m", self.vehicle_cluster_cell_m)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -139,13 +168,34 @@ class CNNConfig:
 
 @dataclasses.dataclass(frozen=True)
 class DetectConfig:
-    """Where detections come from."""
+    """Where detections come from, and the weight-free stereo detector's vehicle-size rules."""
 
     source: str = "stereo"  # "stereo" | "labels" | a path to a detections file
+    label_types: tuple[str, ...] = ("Car", "Van")  # label rows that become detections
+    label_box_margin_m: float = 0.25  # mask = box pixels whose point is within the 3D box + this
+    min_object_height_m: float = 0.30  # detector: points this high above the road are objects
+    max_object_height_m: float = 2.50  # ... and lower than this (roofs of vans; not canopies)
+    max_depth_m: float = 40.0  # detector ignores points farther away
+    bev_cell_m: float = 0.20  # bird's-eye occupancy cell for clustering
+    min_cell_points: int = 3  # a cell is occupied with at least this many points
+    min_cluster_points: int = 150
+    min_length_m: float = 1.2  # longest footprint side (partly seen, truncated cars included)
+    max_length_m: float = 7.0
+    max_width_m: float = 3.0  # shorter footprint side
+    min_top_m: float = 0.9  # the cluster's top (95th percentile height) must lie in [min, max]
+    max_top_m: float = 2.4
+    min_box_height_px: float = 15.0
 
     def __post_init__(self):
         if not self.source:
             raise ValueError("source must not be empty")
+        object.__setattr__(self, "label_types", tuple(self.label_types))
+        if not 0 <= self.min_object_height_m < self.max_object_height_m:
+            raise ValueError("need 0 <= min_object_height_m < max_object_height_m")
+        if not 0 < self.min_length_m < self.max_length_m:
+            raise ValueError("need 0 < min_length_m < max_length_m")
+        _positive("bev_cell_m", self.bev_cell_m)
+        _positive("max_depth_m", self.max_depth_m)
 
 
 #: Ablation variants of the paper's "Test setup", plus gradient refinement.

@@ -1,0 +1,34 @@
+"""Shared fixtures: where ../shared is, and hypothesis settings sized for a 2-core CI machine."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, settings
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("VEHRECON_SHARED", REPO / ".." / "shared")).resolve()
+SHARED_DATA = SHARED / "data"
+
+settings.register_profile(
+    "ci", deadline=None, max_examples=40, suppress_health_check=[HealthCheck.too_slow]
+)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """``../shared/data`` (or ``$VEHRECON_SHARED/data``); skips the test when it is absent."""
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"needs the shared data folder, not found at {SHARED_DATA} (set VEHRECON_SHARED)")
+    return SHARED_DATA
+
+
+@pytest.fixture(scope="session")
+def kitti_data(shared_data) -> Path:
+    path = shared_data / "kitti"
+    if not path.is_dir():
+        pytest.skip(f"needs {path}")
+    return path

@@ -1,0 +1,40 @@
+"""The vehrecon command line reads well and reports bad input in one line."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from vehrecon_jax import cli
+
+
+def test_help_lists_commands(capsys):
+    assert cli.main([]) == 0
+    out = capsys.readouterr().out
+    assert "info" in out and "config" in out and "stereo" in out
+
+
+def test_info_on_calib(kitti_data, capsys):
+    assert cli.main(["info", str(kitti_data / "stereo2015_000046/calib/000046_10.txt")]) == 0
+    out = capsys.readouterr().out
+    assert "721.5377" in out and "0.53273" in out
+
+
+def test_info_on_root(kitti_data, capsys):
+    assert cli.main(["info", str(kitti_data / "object_vis")]) == 0
+    assert "3 frames" in capsys.readouterr().out
+
+
+def test_bad_input_exits_2_with_the_file(tmp_path, capsys):
+    bad = tmp_path / "calib.txt"
+    bad.write_text("P2: 1 0 0 0 0 1 0 0 0 0 1 0\n")
+    assert cli.main(["info", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "calib.txt" in err and "missing P3" in err
+
+
+def test_console_script_runs():
+    result = subprocess.run(
+        [sys.executable, "-m", "vehrecon_jax.cli", "config"], capture_output=True, text=True, check=True
+    )
+    assert "[smc]" in result.stdout and "n_particles = 200" in result.stdout

@@ -1,0 +1,72 @@
+"""Config: defaults are the paper's, bad keys and values are named, configs are static-hashable."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from vehrecon_jax.config import Config, dumps_toml, load_config
+from vehrecon_jax.errors import InputError
+
+
+def test_defaults_are_the_papers():
+    cfg = load_config()
+    assert (cfg.smc.n_particles, cfg.smc.n_iterations, cfg.smc.n_seeds) == (200, 10, 10)
+    assert cfg.smc.shrink == 0.85 and cfg.scene.cell_size_m == 0.25
+    assert cfg.shape.n_components == 3 and cfg.energy.sigma_model_m == 0.10
+    assert cfg.stereo.sigma_disparity_px == 1.0
+
+
+def test_config_is_frozen_and_hashable():
+    cfg = load_config()
+    hash(cfg)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.smc.n_particles = 3  # type: ignore[misc]
+
+
+def test_load_partial_toml(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text('seed = 3\n[energy]\nvariant = "base_s"\nw_3d = 2\n[smc]\nn_particles = 100\n')
+    cfg = load_config(path)
+    assert cfg.seed == 3 and cfg.energy.variant == "base_s" and cfg.smc.n_particles == 100
+    assert isinstance(cfg.energy.w_3d, float) and cfg.energy.w_3d == 2.0
+    assert cfg.smc.n_iterations == 10  # untouched default
+
+
+def test_unknown_key_is_named(tmp_path):
+    path = tmp_path / "typo.toml"
+    path.write_text("[smc]\nn_particle = 100\n")
+    with pytest.raises(InputError, match=r"typo\.toml: unknown key \[smc\]\.n_particle"):
+        load_config(path)
+
+
+def test_wrong_type_is_named(tmp_path):
+    path = tmp_path / "t.toml"
+    path.write_text('[smc]\nn_particles = "many"\n')
+    with pytest.raises(InputError, match=r"\[smc\]\.n_particles: expected int, got str 'many'"):
+        load_config(path)
+
+
+def test_invalid_value_is_named(tmp_path):
+    path = tmp_path / "v.toml"
+    path.write_text('[energy]\nvariant = "everything"\n')
+    with pytest.raises(InputError, match=r"v\.toml: \[energy\]: variant must be one of"):
+        load_config(path)
+
+
+def test_bad_toml_and_missing_file(tmp_path):
+    path = tmp_path / "broken.toml"
+    path.write_text("[smc\n")
+    with pytest.raises(InputError, match=r"broken\.toml: not valid TOML"):
+        load_config(path)
+    with pytest.raises(InputError, match="does not exist"):
+        load_config(tmp_path / "nope.toml")
+
+
+def test_dump_and_reload_roundtrip(tmp_path):
+    cfg = load_config(overrides={"smc": {"n_particles": 60, "n_seeds": 6}, "seed": 9})
+    path = tmp_path / "round.toml"
+    path.write_text(dumps_toml(cfg))
+    assert load_config(path) == cfg
+    assert load_config(path) != Config()

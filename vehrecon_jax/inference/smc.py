@@ -1,0 +1,223 @@
+"""Sequential Monte Carlo search for the minimum-energy vehicle state (paper, "Inference").
+
+The sampler, as the paper describes it ("Initialisation", "Resampling", "Final result"; settings
+from "Parameter setting": n_p = 200, n_it = 10, n_b = 10), with w_0 the initial interval
+half-widths (+-1.5 m for both position coordinates, +-180 deg for the heading, +-3 for every shape
+coefficient) and j the iteration::
+
+    population 0   the initial particle s_0^1 and n_p - 1 particles drawn uniformly in
+                   s_0^1 +- w_0; all evaluated
+    for j = 1..n_it
+        seeds      the n_b lowest-energy particles of population j - 1
+        w_j        = 0.85^j w_0
+        population j  n_p / n_b offspring per seed, uniform in seed +- w_j, heading wrapped
+                   to [-pi, pi); all n_p evaluated with ONE vmapped energy call
+    result         the lowest-energy particle of population n_it ("Final result");
+                   the lowest energy of any population is kept as well (``best_*``)
+
+That is n_p (n_it + 1) energy evaluations, 2,200 at the paper's settings.
+
+One reading of the paper is ours and is switchable (``SMCConfig.keep_seeds``, default on): the
+paper says the n_b best particles are "introduced as seed particles" of the next iteration; we
+keep each seed itself as the first of its N_j = n_p / n_b offspring (a zero offset), and s_0^1
+as the first particle of population 0. Then the best energy of the population never increases
+from one iteration to the next, so the final result is never worse than the initial particle.
+With ``keep_seeds = False`` all offspring are fresh draws.
+
+Energies enter only through ``energy(state) -> scalar`` (a closure over the observation, built
+by :func:`run_smc` from ``energy_fn(state, obs)``). NaN energies are treated as +inf so that a
+broken particle can never become a seed. Everything here is pure and jittable: the particles are
+one vmapped call, the iterations one ``lax.scan``, the only Python loop runs over the three
+fields of :class:`~vehrecon_jax.state.VehicleState`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from vehrecon_jax.config import SMCConfig
+from vehrecon_jax.state import VehicleState
+
+#: ``energy(state) -> scalar`` for one unbatched state.
+Energy = Callable[[VehicleState], jnp.ndarray]
+#: ``energy_fn(state, obs) -> scalar``: the one coupling between sampler and energies.
+EnergyFn = Callable[[VehicleState, object], jnp.ndarray]
+
+
+class SMCState(NamedTuple):
+    """Everything the sampler carries from one iteration to the next.
+
+    Attributes:
+      particles: the population, a VehicleState with a leading particle axis (n_p, ...).
+      energies: (n_p,) energies of ``particles`` (NaN replaced by +inf).
+      half_widths: VehicleState without particle axis: the half-widths w_j of the uniform
+        intervals that drew ``particles`` (translation (2,), heading (), shape (n_s,)).
+      iteration: int32 j of ``particles`` (0 for the initial population).
+      best_particle, best_energy: the lowest energy of any population so far.
+      population_best_particle, population_best_energy: the lowest energy of ``particles``;
+        after the last iteration this is the paper's result.
+    """
+
+    particles: VehicleState
+    energies: jnp.ndarray
+    half_widths: VehicleState
+    iteration: jnp.ndarray
+    best_particle: VehicleState
+    best_energy: jnp.ndarray
+    population_best_particle: VehicleState
+    population_best_energy: jnp.ndarray
+
+
+class SMCTrace(NamedTuple):
+    """Per-iteration record of a run (leading axis n_it, iterations j = 1..n_it)."""
+
+    population_best_energy: jnp.ndarray
+    best_energy: jnp.ndarray
+    half_widths: VehicleState
+
+
+def wrap_heading(heading):
+    """Wraps to [-pi, pi), strictly: float32 rounding of ``(x + pi) % 2pi`` can give 2pi."""
+    wrapped = (heading + jnp.pi) % (2 * jnp.pi) - jnp.pi
+    return jnp.where(wrapped >= jnp.pi, wrapped - 2 * jnp.pi, wrapped)
+
+
+def interval_half_widths(config: SMCConfig, n_shape: int, iteration=0) -> VehicleState:
+    """``w_j = shrink^j w_0`` (paper: 0.85^j), w_0 = (1.5 m, 1.5 m), 180 deg, 3 (defaults)."""
+    factor = jnp.power(jnp.float32(config.shrink), jnp.asarray(iteration, jnp.float32))
+    return VehicleState(
+        translation=jnp.full((2,), config.position_interval_m, jnp.float32) * factor,
+        heading=jnp.float32(jnp.deg2rad(config.heading_interval_deg)) * factor,
+        shape=jnp.full((n_shape,), config.shape_interval, jnp.float32) * factor,
+    )
+
+
+def draw_offspring(key, seeds: VehicleState, half_widths: VehicleState, n_per_seed: int,
+                   keep_seeds: bool) -> VehicleState:
+    """``n_per_seed`` particles per seed, uniform in ``seed +- half_widths``, seed-major order.
+
+    Offspring ``k * n_per_seed + i`` belongs to seed ``k``. With ``keep_seeds`` offspring
+    ``i = 0`` of every seed is the seed itself. The heading is wrapped to [-pi, pi).
+    """
+    leaves, treedef = jax.tree_util.tree_flatten(seeds)
+    width_leaves = treedef.flatten_up_to(half_widths)
+    keys = jax.random.split(key, len(leaves))
+    children = []
+    for leaf_key, seed, width in zip(keys, leaves, width_leaves, strict=True):
+        n_seeds, event = seed.shape[0], seed.shape[1:]
+        unit = jax.random.uniform(leaf_key, (n_seeds, n_per_seed, *event), seed.dtype, -1.0, 1.0)
+        if keep_seeds:
+            unit = unit.at[:, 0].set(0.0)
+        child = seed[:, None] + unit * width
+        children.append(child.reshape((n_seeds * n_per_seed, *event)))
+    offspring = jax.tree_util.tree_unflatten(treedef, children)
+    return offspring._replace(heading=wrap_heading(offspring.heading))
+
+
+def evaluate(energy: Energy, particles: VehicleState) -> jnp.ndarray:
+    """All particles in one vmapped call; NaN -> +inf (never a seed, never the result)."""
+    energies = jax.vmap(energy)(particles).astype(jnp.float32)
+    return jnp.where(jnp.isnan(energies), jnp.inf, energies)
+
+
+def select_seeds(particles: VehicleState, energies, n_seeds: int):
+    """The ``n_seeds`` lowest-energy particles, lowest first, and their energies."""
+    negated, index = lax.top_k(-energies, n_seeds)
+    return jax.tree_util.tree_map(lambda x: x[index], particles), -negated
+
+
+def _take(particles: VehicleState, index) -> VehicleState:
+    return jax.tree_util.tree_map(lambda x: x[index], particles)
+
+
+def _with_bests(state: SMCState) -> SMCState:
+    """Fills the population best and updates the best ever from ``particles``/``energies``."""
+    index = jnp.argmin(state.energies)
+    population_best = _take(state.particles, index)
+    population_energy = state.energies[index]
+    better = population_energy < state.best_energy
+    best = jax.tree_util.tree_map(
+        lambda new, old: jnp.where(better, new, old), population_best, state.best_particle
+    )
+    return state._replace(
+        best_particle=best,
+        best_energy=jnp.where(better, population_energy, state.best_energy),
+        population_best_particle=population_best,
+        population_best_energy=population_energy,
+    )
+
+
+def _as_state(particle: VehicleState) -> VehicleState:
+    return VehicleState(
+        jnp.asarray(particle.translation, jnp.float32),
+        wrap_heading(jnp.asarray(particle.heading, jnp.float32)),
+        jnp.asarray(particle.shape, jnp.float32),
+    )
+
+
+def init(key, initial_particle: VehicleState, energy: Energy, config: SMCConfig) -> SMCState:
+    """Population 0: n_p particles uniform in ``s_0^1 +- w_0`` (s_0^1 first if keep_seeds)."""
+    initial_particle = _as_state(initial_particle)
+    widths = interval_half_widths(config, initial_particle.shape.shape[-1], 0)
+    seeds = jax.tree_util.tree_map(lambda x: x[None], initial_particle)
+    particles = draw_offspring(key, seeds, widths, config.n_particles, config.keep_seeds)
+    state = SMCState(
+        particles=particles,
+        energies=evaluate(energy, particles),
+        half_widths=widths,
+        iteration=jnp.int32(0),
+        best_particle=initial_particle,
+        best_energy=jnp.float32(jnp.inf),
+        population_best_particle=initial_particle,
+        population_best_energy=jnp.float32(jnp.inf),
+    )
+    return _with_bests(state)
+
+
+def step(key, state: SMCState, energy: Energy, config: SMCConfig) -> SMCState:
+    """One resampling iteration j = ``state.iteration + 1`` (pure; one vmapped energy call)."""
+    n_particles = state.energies.shape[0]
+    n_per_seed = n_particles // config.n_seeds
+    seeds, _ = select_seeds(state.particles, state.energies, config.n_seeds)
+    iteration = state.iteration + 1
+    widths = interval_half_widths(config, state.particles.shape.shape[-1], iteration)
+    particles = draw_offspring(key, seeds, widths, n_per_seed, config.keep_seeds)
+    new_state = state._replace(
+        particles=particles,
+        energies=evaluate(energy, particles),
+        half_widths=widths,
+        iteration=iteration,
+    )
+    return _with_bests(new_state)
+
+
+def run_smc(key, initial_particle: VehicleState, energy_fn: EnergyFn, obs,
+            config: SMCConfig) -> tuple[SMCState, SMCTrace]:
+    """The whole sampler for one vehicle: :func:`init` then ``n_it`` :func:`step` in a scan.
+
+    Pure and jittable (``energy_fn`` and ``config`` static). The same key gives bit-identical
+    results. Returns the final state (its ``population_best_particle`` is the paper's result)
+    and the per-iteration trace.
+    """
+    def energy(state):
+        return energy_fn(state, obs)
+
+    init_key, iteration_key = jax.random.split(key)
+    state = init(init_key, initial_particle, energy, config)
+
+    def body(carry, step_key):
+        new = step(step_key, carry, energy, config)
+        return new, SMCTrace(new.population_best_energy, new.best_energy, new.half_widths)
+
+    keys = jax.random.split(iteration_key, config.n_iterations)
+    return lax.scan(body, state, keys)
+
+
+def energy_evaluations(config: SMCConfig) -> int:
+    """Energy evaluations of one run: n_p (n_it + 1) (2,200 at the paper's settings)."""
+    return config.n_particles * (config.n_iterations + 1)
