@@ -220,9 +220,8 @@ def make_observation(
     box_left, box_right = _box("box_left", box_left), _box("box_right", box_right)
     if heatmap_boxes is None:
         heatmap_boxes = np.stack([box_left, box_right])
-    heatmap_boxes = np.stack([_box("heatmap_boxes[i]", b) for b in _array("heatmap_boxes",
-                                                                           heatmap_boxes,
-                                                                           ndim=2)])
+    heatmap_boxes = _array("heatmap_boxes", heatmap_boxes, ndim=2)
+    heatmap_boxes = np.stack([_box(f"heatmap_boxes[{i}]", b) for i, b in enumerate(heatmap_boxes)])
     if keypoint_heatmaps is None:
         keypoint_heatmaps = np.zeros((2, n_keypoints, heatmap_size, heatmap_size))
     keypoint_heatmaps = _unit_interval("keypoint_heatmaps", keypoint_heatmaps, ndim=4)
@@ -248,7 +247,9 @@ def make_observation(
     if freespace_unknown.shape != freespace_rho.shape:
         raise InputError(SOURCE, "freespace_unknown: shape differs from freespace_rho")
     if not freespace_cell_size > 0:
-        raise InputError(SOURCE, f"freespace_cell_size: must be positive, got {freespace_cell_size}")
+        raise InputError(
+            SOURCE, f"freespace_cell_size: must be positive, got {freespace_cell_size}"
+        )
 
     if viewpoint_probs is None:
         viewpoint_probs = np.ones(n_viewpoint_bins)
@@ -257,7 +258,9 @@ def make_observation(
         bin_width = 2 * np.pi / viewpoint_probs.size
         viewpoint_mode = (np.argmax(viewpoint_probs) + 0.5) * bin_width
     viewpoint_mode = float(np.mod(viewpoint_mode, 2 * np.pi))
-    type_probs = _probabilities("type_probs", np.ones(n_types) if type_probs is None else type_probs)
+    type_probs = _probabilities(
+        "type_probs", np.ones(n_types) if type_probs is None else type_probs
+    )
 
     f32 = lambda x: jnp.asarray(x, dtype=jnp.float32)  # noqa: E731
     return Observation(
@@ -267,7 +270,11 @@ def make_observation(
         ground=GroundFrame(f32(ground.rotation), f32(ground.origin)),
         camera_height=f32(camera_height),
         rig=StereoRig(
-            f32(rig.fx), f32(rig.fy), f32(rig.cx), f32(rig.cy), f32(rig.baseline),
+            f32(rig.fx),
+            f32(rig.fy),
+            f32(rig.cx),
+            f32(rig.cy),
+            f32(rig.baseline),
             f32(np.asarray(rig.offset, dtype=np.float64).reshape(3)),
         ),
         box_left=f32(box_left),
