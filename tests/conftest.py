@@ -22,7 +22,9 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 def shared_data() -> Path:
     """``../shared/data`` (or ``$VEHRECON_SHARED/data``); skips the test when it is absent."""
     if not SHARED_DATA.is_dir():
-        pytest.skip(f"needs the shared data folder, not found at {SHARED_DATA} (set VEHRECON_SHARED)")
+        pytest.skip(
+            f"needs the shared data folder, not found at {SHARED_DATA} (set VEHRECON_SHARED)"
+        )
     return SHARED_DATA
 
 

@@ -35,6 +35,9 @@ def test_bad_input_exits_2_with_the_file(tmp_path, capsys):
 
 def test_console_script_runs():
     result = subprocess.run(
-        [sys.executable, "-m", "vehrecon_jax.cli", "config"], capture_output=True, text=True, check=True
+        [sys.executable, "-m", "vehrecon_jax.cli", "config"],
+        capture_output=True,
+        text=True,
+        check=True,
     )
     assert "[smc]" in result.stdout and "n_particles = 200" in result.stdout

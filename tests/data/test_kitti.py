@@ -101,7 +101,9 @@ def test_label_fields(kitti_data):
 
 def test_label_with_14_fields_names_file_and_line(tmp_path):
     path = tmp_path / "000007.txt"
-    path.write_text("Car 0.00 0 1.85 387.63 181.54 423.81 203.12 1.67 1.87 3.69 -16.53 2.39 58.49\n")
+    path.write_text(
+        "Car 0.00 0 1.85 387.63 181.54 423.81 203.12 1.67 1.87 3.69 -16.53 2.39 58.49\n"
+    )
     with pytest.raises(InputError, match=r"000007\.txt:1: label row has 14 fields"):
         kitti.read_labels(path)
 
@@ -132,7 +134,9 @@ def test_corrupt_image_names_file(tmp_path):
 def test_stereo_pair_of_different_sizes_names_file(tmp_path):
     kitti.write_image(tmp_path / "l.png", np.zeros((10, 20, 3), np.uint8))
     kitti.write_image(tmp_path / "r.png", np.zeros((10, 21, 3), np.uint8))
-    with pytest.raises(InputError, match=r"r\.png: right image is 21x10 but left image .*l\.png is 20x10"):
+    with pytest.raises(
+        InputError, match=r"r\.png: right image is 21x10 but left image .*l\.png is 20x10"
+    ):
         kitti.read_stereo_pair(tmp_path / "l.png", tmp_path / "r.png")
 
 

@@ -10,8 +10,12 @@ from hypothesis import strategies as st
 
 from vehrecon_jax.geometry import camera
 
-P2 = np.array([[721.5377, 0, 609.5593, 44.85728], [0, 721.5377, 172.854, 0.2163791], [0, 0, 1, 2.745884e-3]])
-P3 = np.array([[721.5377, 0, 609.5593, -339.5242], [0, 721.5377, 172.854, 2.199936], [0, 0, 1, 2.729905e-3]])
+P2 = np.array(
+    [[721.5377, 0, 609.5593, 44.85728], [0, 721.5377, 172.854, 0.2163791], [0, 0, 1, 2.745884e-3]]
+)
+P3 = np.array(
+    [[721.5377, 0, 609.5593, -339.5242], [0, 721.5377, 172.854, 2.199936], [0, 0, 1, 2.729905e-3]]
+)
 RIG = camera.StereoRig.from_projections(P2, P3)
 
 
@@ -43,7 +47,9 @@ def test_depth_sigma_is_first_order_propagation(z):
     d = RIG.fx * RIG.baseline / z
     dz_dd = (RIG.fx * RIG.baseline / (d - 1e-4) - RIG.fx * RIG.baseline / (d + 1e-4)) / 2e-4
     assert float(camera.depth_sigma(RIG, z)) == pytest.approx(dz_dd, rel=1e-4)
-    assert float(camera.depth_sigma(RIG, z)) == pytest.approx(z**2 / (RIG.fx * RIG.baseline), rel=1e-6)
+    assert float(camera.depth_sigma(RIG, z)) == pytest.approx(
+        z**2 / (RIG.fx * RIG.baseline), rel=1e-6
+    )
 
 
 def test_depth_sigma_at_kitti_distances():
@@ -66,7 +72,9 @@ def test_cam0_camera_roundtrip():
     # projecting a cam0 point with P2 equals projecting it in C with K
     uv_p2 = P2 @ np.r_[point, 1.0]
     np.testing.assert_allclose(
-        np.asarray(camera.project(RIG, camera.cam0_to_camera(RIG, point))), uv_p2[:2] / uv_p2[2], atol=1e-3
+        np.asarray(camera.project(RIG, camera.cam0_to_camera(RIG, point))),
+        uv_p2[:2] / uv_p2[2],
+        atol=1e-3,
     )
 
 

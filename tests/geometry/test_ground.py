@@ -53,7 +53,9 @@ def test_heading_convention():
     # theta = pi/2: the vehicle's forward axis is G's y (left)
     forward = ground.vehicle_to_ground(np.zeros(2), np.pi / 2, np.array([1.0, 0, 0]))
     np.testing.assert_allclose(np.asarray(forward), [0, 1, 0], atol=1e-6)
-    np.testing.assert_allclose(np.asarray(ground.rotation_z(np.pi / 2)) @ [1, 0, 0], [0, 1, 0], atol=1e-6)
+    np.testing.assert_allclose(
+        np.asarray(ground.rotation_z(np.pi / 2)) @ [1, 0, 0], [0, 1, 0], atol=1e-6
+    )
 
 
 def test_level_frame_matches_kitti_axes():

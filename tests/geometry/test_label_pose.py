@@ -7,12 +7,12 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from tests.geometry.test_camera import RIG
+from tests.geometry.test_ground import planes
 from vehrecon_jax.data import kitti
 from vehrecon_jax.geometry import label_pose
 from vehrecon_jax.geometry.camera import StereoRig
 from vehrecon_jax.geometry.ground import GroundFrame, GroundPlane
-from tests.geometry.test_camera import RIG
-from tests.geometry.test_ground import planes
 
 angles = st.floats(-np.pi, np.pi, exclude_max=True)
 RIG_NO_OFFSET = StereoRig(RIG.fx, RIG.fy, RIG.cx, RIG.cy, RIG.baseline, np.zeros(3))
@@ -51,7 +51,9 @@ def test_level_road_relation(theta):
 
 def test_forward_axis_matches_devkit_box():
     """The devkit builds boxes as R_y(ry) @ corners with x along the length."""
-    frame = GroundFrame.from_plane(GroundPlane(np.array([0.05, -0.99, 0.1]) / np.linalg.norm([0.05, -0.99, 0.1]), 1.7))
+    frame = GroundFrame.from_plane(
+        GroundPlane(np.array([0.05, -0.99, 0.1]) / np.linalg.norm([0.05, -0.99, 0.1]), 1.7)
+    )
     theta = 0.7
     _, ry, _ = label_pose.state_to_label_pose(frame, RIG, (15.0, -2.0), theta)
     r_y = np.array([[np.cos(ry), 0, np.sin(ry)], [0, 1, 0], [-np.sin(ry), 0, np.cos(ry)]])

@@ -15,7 +15,9 @@ def register(subparsers) -> None:
         description="Print the frames of a KITTI-layout root (with the files each has) or the "
         "stereo rig of a calibration file.",
     )
-    parser.add_argument("path", type=Path, help="a KITTI root (DIR or DIR/training) or a calib .txt")
+    parser.add_argument(
+        "path", type=Path, help="a KITTI root (DIR or DIR/training) or a calib .txt"
+    )
     parser.set_defaults(run=run)
 
 

@@ -84,11 +84,14 @@ def read_calib(path: str | Path) -> Calibration:
         try:
             numbers = np.array([float(tok) for tok in rest.split()], dtype=np.float64)
         except ValueError as exc:
-            raise InputError(path, f"line {number}: {key} has a non-numeric value ({exc})") from None
+            raise InputError(
+                path, f"line {number}: {key} has a non-numeric value ({exc})"
+            ) from None
         shape = _CALIB_SHAPES[key]
         if numbers.size != shape[0] * shape[1]:
             raise InputError(
-                path, f"line {number}: {key} has {numbers.size} values, expected {shape[0] * shape[1]}"
+                path,
+                f"line {number}: {key} has {numbers.size} values, expected {shape[0] * shape[1]}",
             )
         if not np.all(np.isfinite(numbers)):
             raise InputError(path, f"line {number}: {key} has non-finite values")
@@ -176,7 +179,9 @@ def parse_label(line: str, source: str | Path | None = None, number: int | None 
     where = source if number is None else f"{source}:{number}"
     tokens = line.split()
     if len(tokens) not in (15, 16):
-        raise InputError(where, f"label row has {len(tokens)} fields, expected 15 (or 16 with score)")
+        raise InputError(
+            where, f"label row has {len(tokens)} fields, expected 15 (or 16 with score)"
+        )
     try:
         nums = [float(tok) for tok in tokens[1:]]
     except ValueError as exc:
@@ -242,7 +247,9 @@ def read_disparity_png(path: str | Path) -> np.ndarray:
     if raw is None:
         raise InputError(path, "not a readable image")
     if raw.dtype != np.uint16 or raw.ndim != 2:
-        raise InputError(path, f"disparity PNG must be 16-bit single channel, got {raw.dtype} {raw.shape}")
+        raise InputError(
+            path, f"disparity PNG must be 16-bit single channel, got {raw.dtype} {raw.shape}"
+        )
     return raw.astype(np.float32) / 256.0
 
 

@@ -56,7 +56,9 @@ class StereoRig(NamedTuple):
         offset = np.linalg.solve(k, p_left[:, 3])
         baseline = (p_left[0, 3] - p_right[0, 3]) / fx
         if baseline <= 0:
-            raise ValueError(f"baseline must be positive (right camera to the right), got {baseline}")
+            raise ValueError(
+                f"baseline must be positive (right camera to the right), got {baseline}"
+            )
         return cls(float(fx), float(fy), float(k[0, 2]), float(k[1, 2]), float(baseline), offset)
 
     @property

@@ -87,7 +87,11 @@ def rotation_z(theta) -> jnp.ndarray:
     c, s = jnp.cos(theta), jnp.sin(theta)
     zero, one = jnp.zeros_like(c), jnp.ones_like(c)
     return jnp.stack(
-        [jnp.stack([c, -s, zero], -1), jnp.stack([s, c, zero], -1), jnp.stack([zero, zero, one], -1)],
+        [
+            jnp.stack([c, -s, zero], -1),
+            jnp.stack([s, c, zero], -1),
+            jnp.stack([zero, zero, one], -1),
+        ],
         -2,
     )
 
