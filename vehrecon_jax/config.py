@@ -141,17 +141,36 @@ class SMCConfig:
     position_interval_m: float = 1.5
     shape_interval: float = 3.0
     shrink: float = 0.85
+    # Each seed is the first of its own offspring (and s_0^1 the first initial particle), so
+    # the population's best energy never increases; False: all offspring are fresh draws.
+    keep_seeds: bool = True
+    # Optional gradient refinement of the final seeds (beyond the paper; off by default).
     refine: bool = False
+    refine_method: str = "adam"  # "adam" | "lbfgs" (both from optax)
     refine_steps: int = 50
     refine_learning_rate: float = 0.01
+    # Padding for vmap over vehicles: per-vehicle point counts are padded to the smallest
+    # bucket that holds them, the vehicle count to the smallest vehicle bucket (one compilation
+    # per bucket pair); beyond the largest bucket, the next multiple of it.
+    point_buckets: tuple[int, ...] = (256, 512, 1024, 2048, 4096)
+    vehicle_buckets: tuple[int, ...] = (1, 2, 4, 8, 16, 32)
 
     def __post_init__(self):
-        for name in ("n_particles", "n_iterations", "n_seeds"):
+        for name in ("n_particles", "n_iterations", "n_seeds", "refine_steps"):
             _positive(name, getattr(self, name))
+        if self.n_seeds > self.n_particles:
+            raise ValueError("n_seeds must not exceed n_particles")
         if self.n_particles % self.n_seeds:
             raise ValueError("n_particles must be a multiple of n_seeds (equal offspring per seed)")
         if not 0 < self.shrink <= 1:
             raise ValueError("shrink must be in (0, 1]")
+        _choice("refine_method", self.refine_method, ("adam", "lbfgs"))
+        _positive("refine_learning_rate", self.refine_learning_rate)
+        for name in ("point_buckets", "vehicle_buckets"):
+            buckets = tuple(int(b) for b in getattr(self, name))  # TOML gives lists: hashable
+            if not buckets or any(b <= 0 for b in buckets) or list(buckets) != sorted(buckets):
+                raise ValueError(f"{name} must be non-empty, positive and increasing")
+            object.__setattr__(self, name, buckets)
 
 
 @dataclasses.dataclass(frozen=True)

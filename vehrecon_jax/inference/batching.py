@@ -1,0 +1,149 @@
+"""All vehicles of a frame in one compiled call: padding to shape buckets, vmap over vehicles.
+
+Vehicles differ in the size of some observation arrays (most of all the number of 3D points).
+To run a frame's vehicles as one ``vmap`` of :func:`~vehrecon_jax.inference.estimate.infer_vehicle`
+their observations are padded to common shapes, and to avoid one compilation per frame the
+shapes are rounded up to a few *buckets*:
+
+- every *variable* axis (named by field in ``variable_axes``, e.g. ``{"points": 0, "point_mask":
+  0}``) is zero-padded to the smallest of ``SMCConfig.point_buckets`` that holds the largest
+  vehicle of the frame (beyond the largest bucket: the next multiple of it);
+- the number of vehicles is padded to the smallest of ``SMCConfig.vehicle_buckets`` by repeating
+  the first vehicle (a valid observation, so the padding costs time but never produces NaN);
+  padded vehicles are dropped from the results.
+
+Zero padding is neutral only if the observation marks valid entries with a mask that is padded
+too (bool zeros are False); that is the observation's contract, not checked here. Every other
+leaf must have the same shape for all vehicles.
+
+``jax.jit`` caches one executable per (energy_fn, config, bucket shapes), so a run compiles once
+per bucket. Vehicle ``i`` uses the key ``fold_in(key, i)``: its result does not depend on how
+many other vehicles share the call or on the bucket it landed in (up to float reassociation,
+which the elementwise sampler does not do).
+
+The energy is called as ``energy_fn(state, observation)``, or ``energy_fn(state, (observation,
+shared))`` when ``shared`` (e.g. the shape model, the same for all vehicles, not copied per
+vehicle) is given.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from functools import partial
+
+import jax
+import numpy as np
+
+from vehrecon_jax.config import SMCConfig
+from vehrecon_jax.inference.estimate import InferenceResult, infer_vehicle
+from vehrecon_jax.inference.smc import EnergyFn
+from vehrecon_jax.state import VehicleState
+
+
+def bucket_size(n: int, buckets: Sequence[int]) -> int:
+    """The smallest bucket >= n; beyond the largest, the next multiple of the largest."""
+    for bucket in buckets:
+        if n <= bucket:
+            return int(bucket)
+    largest = int(buckets[-1])
+    return -(-n // largest) * largest
+
+
+def _leaf_name(path) -> str:
+    entry = path[-1] if path else None
+    for attribute in ("name", "key", "idx"):
+        if hasattr(entry, attribute):
+            return str(getattr(entry, attribute))
+    return jax.tree_util.keystr(path)
+
+
+def _pad_axis(x: np.ndarray, size: int, axis: int) -> np.ndarray:
+    widths = [(0, 0)] * x.ndim
+    widths[axis] = (0, size - x.shape[axis])
+    return np.pad(x, widths)  # zeros; False for bool
+
+
+def stack_padded(observations: Sequence, variable_axes: Mapping[str, int],
+                 point_buckets: Sequence[int], vehicle_buckets: Sequence[int]):
+    """Pads and stacks per-vehicle observations; returns (batched pytree, number of vehicles).
+
+    Raises:
+      ValueError: no observation, differing tree structures, or a non-variable leaf whose shape
+        differs between vehicles.
+    """
+    if not observations:
+        raise ValueError("stack_padded needs at least one observation")
+    flat = [jax.tree_util.tree_flatten_with_path(o) for o in observations]
+    treedef = flat[0][1]
+    for _, other in flat[1:]:
+        if other != treedef:
+            raise ValueError("all observations must have the same tree structure")
+    n_vehicles = len(observations)
+    n_padded = bucket_size(n_vehicles, vehicle_buckets)
+    stacked = []
+    for position, (path, _) in enumerate(flat[0][0]):
+        name = _leaf_name(path)
+        leaves = [np.asarray(f[0][position][1]) for f in flat]
+        if name in variable_axes:
+            axis = variable_axes[name]
+            size = bucket_size(max(x.shape[axis] for x in leaves), point_buckets)
+            leaves = [_pad_axis(x, size, axis) for x in leaves]
+        elif any(x.shape != leaves[0].shape for x in leaves):
+            shapes = sorted({x.shape for x in leaves})
+            raise ValueError(f"observation field {name!r} differs in shape between vehicles "
+                             f"({shapes}) but is not in variable_axes")
+        leaves += [leaves[0]] * (n_padded - n_vehicles)
+        stacked.append(np.stack(leaves))
+    return jax.tree_util.tree_unflatten(treedef, stacked), n_vehicles
+
+
+def stack_states(states: Sequence[VehicleState], n_padded: int) -> VehicleState:
+    """Stacks per-vehicle initial particles, repeating the first up to ``n_padded``."""
+    states = list(states) + [states[0]] * (n_padded - len(states))
+    return VehicleState(*(np.stack([np.asarray(f, np.float32) for f in field])
+                          for field in zip(*states, strict=True)))
+
+
+@partial(jax.jit, static_argnames=("energy_fn", "config"))
+def _infer_batch(keys, initial_particles, observations, shared, energy_fn, config):
+    if shared is None:
+        def run(key, initial, observation):
+            return infer_vehicle(key, initial, energy_fn, observation, config)
+    else:
+        def run(key, initial, observation):
+            return infer_vehicle(key, initial, energy_fn, (observation, shared), config)
+    return jax.vmap(run)(keys, initial_particles, observations)
+
+
+def vehicle_keys(key, n: int):
+    """Key of vehicle i: ``fold_in(key, i)``, independent of the batch it runs in."""
+    return jax.vmap(lambda i: jax.random.fold_in(key, i))(np.arange(n, dtype=np.uint32))
+
+
+def infer_vehicles(key, initial_particles: Sequence[VehicleState], observations: Sequence,
+                   energy_fn: EnergyFn, config: SMCConfig,
+                   variable_axes: Mapping[str, int] | None = None,
+                   shared=None) -> InferenceResult:
+    """Runs the inference for every vehicle of a frame as one compiled, vmapped call.
+
+    Args:
+      key: PRNG key of the frame.
+      initial_particles: one VehicleState per vehicle (s_0^1 of each).
+      observations: one observation pytree per vehicle (same structure).
+      energy_fn: ``energy_fn(state, obs) -> scalar``, hashable (a module-level function or one
+        reused object: it is a static argument of jit).
+      config: the SMC section.
+      variable_axes: field name -> axis padded to ``config.point_buckets``.
+      shared: an optional pytree passed to every vehicle unbatched (see module docs).
+    Returns:
+      InferenceResult with a leading vehicle axis, padding removed.
+    """
+    if len(initial_particles) != len(observations):
+        raise ValueError("one initial particle per observation is needed")
+    batched, n_vehicles = stack_padded(observations, variable_axes or {}, config.point_buckets,
+                                       config.vehicle_buckets)
+    n_padded = bucket_size(n_vehicles, config.vehicle_buckets)
+    initial = stack_states(initial_particles, n_padded)
+    result = _infer_batch(vehicle_keys(key, n_padded), initial, batched, shared,
+                          energy_fn=energy_fn, config=config)
+    return jax.tree_util.tree_map(lambda x: x[:n_vehicles], result)
