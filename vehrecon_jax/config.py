@@ -202,8 +202,11 @@ class DetectConfig:
     max_length_m: float = 7.0
     max_width_m: float = 3.0  # shorter footprint side
     min_top_m: float = 0.9  # the cluster's top (95th percentile height) must lie in [min, max]
-    max_top_m: float = 2.4
+    max_top_m: float = 2.2
+    split_length_m: float = 5.5  # longer clusters are cut at their deepest valley
+    split_valley_ratio: float = 0.25
     min_box_height_px: float = 15.0
+    min_box_width_m: float = 1.0  # box width at the cluster's depth (rejects poles, signs)
 
     def __post_init__(self):
         if not self.source:

@@ -11,8 +11,9 @@ One interface, two matchers:
   ``speckle_window_size`` whose disparities vary by at most ``speckle_range``) are removed.
 - ``"elas"``: Geiger et al.'s ELAS, the matcher the paper uses, through the optional ``pyelas``
   package (GPLv3, ``pip install .[elas]``, which needs numpy's headers on ``CPATH``: the
-  Makefile's ``elas`` target sets it). ELAS does its own left-right check (``lr_threshold``,
-  set from ``left_right_max_diff``), sub-pixel by its planar interpolation, and gap filling.
+  Makefile's ``elas`` target sets it). It runs libelas' robotics preset (its defaults): its own
+  left-right check (``lr_threshold`` 2 px), sub-pixel disparities from its planar support
+  interpolation, small-gap filling; ``left_right_max_diff`` is not used.
 
 The result is ``float32`` in pixels with **NaN where invalid** (no match, failed consistency,
 or the ``num_disparities`` columns at the left border that SGBM cannot match). Writing it in the
@@ -129,8 +130,6 @@ def _elas(gray_left: np.ndarray, gray_right: np.ndarray, config: StereoConfig) -
     matcher.set_preset(elas.PRESET_ROBOTICS)  # libelas' default: no full-image gap filling
     matcher.disp_min = max(0, config.min_disparity)
     matcher.disp_max = config.min_disparity + config.num_disparities - 1
-    if config.left_right_max_diff >= 0:
-        matcher.lr_threshold = max(1, int(round(config.left_right_max_diff)))
     disparity, _ = matcher.process(gray_left, gray_right)
     disparity = np.array(disparity, dtype=np.float32)
     disparity[~(disparity > 0)] = np.nan  # ELAS marks invalid with -10

@@ -1,0 +1,160 @@
+"""A vehicle detector that needs no learned weights: ground removal and bird's-eye clustering.
+
+The paper detects with a pretrained Mask R-CNN, which cannot be had on these machines; this
+detector stands in for it (an external Mask R-CNN's output can still be read, see
+:mod:`~vehrecon_jax.detect.detections_file`). It uses only the scene layout:
+
+1. Object points: points of class OBJECT (:mod:`~vehrecon_jax.stereo.ground_plane`) whose height
+   above the road lies in ``[min_object_height_m, max_object_height_m]`` -- above the wheels'
+   contact region, below roofs of vans -- and nearer than ``max_depth_m``.
+2. Bird's-eye occupancy: the points' G coordinates in cells of ``bev_cell_m``; a cell with at
+   least ``min_cell_points`` points is occupied. A 3x3 closing bridges the gaps of sparse far
+   surfaces; 8-connected components (``scipy.ndimage.label``) are the clusters.
+3. Splitting: vehicles parked in a row along a curb touch in the bird's-eye view once stereo
+   noise smears their ends. A cluster longer than ``split_length_m`` is cut where the profile of
+   its points along its main axis (0.2 m bins, 3-bin smoothing) has its deepest minimum, provided
+   that minimum is below ``split_valley_ratio`` times the lower of the two peaks beside it and
+   each part is at least ``min_length_m`` long; parts are split again (up to 3 levels).
+4. Vehicle-size test per cluster: the minimum-area rectangle of its cells (OpenCV
+   ``minAreaRect``) must be ``min_length_m <= length <= max_length_m`` and
+   ``width <= max_width_m``; the 95th percentile of the points' heights (the roof) must lie in
+   ``[min_top_m, max_top_m]``; at least ``min_cluster_points`` points. Walls and hedges fail on
+   length, poles and pedestrians on length and roof, trees on roof (canopies lie above the
+   height band, trunks are thin).
+   Finally the box must have a vehicle's size at the cluster's median depth Z: width
+   ``(x2 - x1) Z / f_x >= min_box_width_m`` (thin poles and signs, smeared in depth, fail here).
+5. Mask and box: the cluster's pixels, closed and hole-filled in the image (stereo leaves holes in
+   windows and the textureless paint); the box is the mask's extent, its bottom lowered to the
+   image row where the cluster's footprint touches the road (the wheels' lowest 30 cm are below
+   the height band of step 1).
+
+The score is ``1 - exp(-n / (4 min_cluster_points))`` of the cluster's point count ``n``: a
+heuristic that ranks well-observed (near, large) vehicles first, not a calibrated probability.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from vehrecon_jax.config import DetectConfig
+from vehrecon_jax.detect.detection import Detection, mask_box
+from vehrecon_jax.geometry.camera import StereoRig, project
+from vehrecon_jax.stereo.ground_plane import OBJECT
+
+
+def _footprint(cells: np.ndarray, cell_m: float) -> tuple[float, float]:
+    """(length, width) of the minimum-area rectangle around the cells (each a full square)."""
+    corners = np.concatenate([cells + offset for offset in ((0, 0), (0, 1), (1, 0), (1, 1))])
+    (_, _), (a, b), _ = cv2.minAreaRect(corners.astype(np.float32))
+    return max(a, b) * cell_m, min(a, b) * cell_m
+
+
+def _main_axis(xy: np.ndarray) -> np.ndarray:
+    centred = xy - xy.mean(axis=0)
+    _, vectors = np.linalg.eigh(centred.T @ centred)
+    return vectors[:, -1]
+
+
+def _split_cluster(xy: np.ndarray, members: np.ndarray, config: DetectConfig, depth: int):
+    """Recursively cuts a too-long cluster at its deepest valley (step 3 of the module doc)."""
+    if depth == 0 or members.size < 2 * config.min_cluster_points:
+        return [members]
+    along = xy[members] @ _main_axis(xy[members])
+    start, stop = along.min(), along.max()
+    if stop - start <= config.split_length_m:
+        return [members]
+    bin_m = 0.2
+    n_bins = int(np.ceil((stop - start) / bin_m)) + 1
+    profile = np.bincount(((along - start) / bin_m).astype(np.int64), minlength=n_bins)
+    smooth = np.convolve(profile, np.ones(3) / 3.0, mode="same")
+    margin = int(np.ceil(config.min_length_m / bin_m))
+    if n_bins <= 2 * margin:
+        return [members]
+    interior = np.arange(margin, n_bins - margin)
+    cut = interior[np.argmin(smooth[interior])]
+    peak = min(smooth[:cut].max(), smooth[cut + 1 :].max())
+    if smooth[cut] >= config.split_valley_ratio * peak:
+        return [members]
+    position = start + (cut + 0.5) * bin_m
+    parts = (members[along < position], members[along >= position])
+    return [piece for part in parts for piece in _split_cluster(xy, part, config, depth - 1)]
+
+
+def detect_vehicles(layout, rig: StereoRig, config: DetectConfig = DetectConfig()) -> list[Detection]:
+    """Vehicle detections of a frame from its :class:`~vehrecon_jax.stereo.scene_layout.SceneLayout`.
+
+    Returns:
+      Detections sorted by decreasing score; an empty list when nothing of vehicle size is seen.
+    """
+    cloud, ground, frame = layout.cloud, layout.ground, layout.frame
+    height = ground.height
+    keep = (
+        (ground.labels == OBJECT)
+        & (height >= config.min_object_height_m)
+        & (height <= config.max_object_height_m)
+        & (cloud.points[:, 2] <= config.max_depth_m)
+    )
+    indices = np.flatnonzero(keep)
+    if indices.size == 0:
+        return []
+    xy = frame.to_ground(cloud.points[indices].astype(np.float64))[:, :2]
+    origin = xy.min(axis=0)
+    cell = np.floor((xy - origin) / config.bev_cell_m).astype(np.int64)
+    shape = tuple(cell.max(axis=0) + 1)
+    counts = np.zeros(shape, dtype=np.int32)
+    np.add.at(counts, (cell[:, 0], cell[:, 1]), 1)
+    occupied = counts >= config.min_cell_points
+    closed = ndimage.binary_closing(occupied, structure=np.ones((3, 3), dtype=bool)) | occupied
+    components, n_components = ndimage.label(closed, structure=np.ones((3, 3), dtype=bool))
+    point_component = components[cell[:, 0], cell[:, 1]]
+    point_component[~occupied[cell[:, 0], cell[:, 1]]] = 0  # points of sparse cells: noise
+    image_shape = cloud.image_shape
+    clusters = []
+    for label in range(1, n_components + 1):
+        members = np.flatnonzero(point_component == label)
+        if members.size >= config.min_cluster_points:
+            clusters.extend(_split_cluster(xy, members, config, depth=3))
+    detections = []
+    for members in clusters:
+        if members.size < config.min_cluster_points:
+            continue
+        length, width = _footprint(np.unique(cell[members], axis=0), config.bev_cell_m)
+        top = float(np.percentile(height[indices[members]], 95))
+        if not (config.min_length_m <= length <= config.max_length_m and width <= config.max_width_m):
+            continue
+        if not config.min_top_m <= top <= config.max_top_m:
+            continue
+        detection = _detection_of_cluster(cloud, frame, rig, indices[members], image_shape, config)
+        if detection is not None:
+            detections.append(detection)
+    return sorted(detections, key=lambda det: -det.score)
+
+
+def _detection_of_cluster(cloud, frame, rig, members, image_shape, config) -> Detection | None:
+    pixels = cloud.pixels[members]
+    mask = np.zeros(image_shape, dtype=np.uint8)
+    mask[pixels[:, 1], pixels[:, 0]] = 1
+    # close gaps of the stereo holes, in proportion to the vehicle's size in the image
+    median_depth = float(np.median(cloud.points[members, 2]))
+    radius = int(np.clip(0.15 * rig.fx / max(median_depth, 1.0), 2, 15))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, kernel)
+    mask = ndimage.binary_fill_holes(mask.astype(bool))
+    box = mask_box(mask)
+    if box is None:
+        return None
+    # foot of the cluster on the road: project the points' ground feet, take a robust lowest row
+    points_g = frame.to_ground(cloud.points[members].astype(np.float64))
+    points_g[:, 2] = 0.0
+    feet_v = np.asarray(project(rig, frame.to_camera(points_g)))[:, 1]
+    bottom = min(float(np.percentile(feet_v, 98)), image_shape[0] - 1.0)
+    x1, y1, x2, y2 = box
+    box = (x1, y1, x2, max(y2, bottom))
+    if box[3] - box[1] < config.min_box_height_px or box[2] <= box[0]:
+        return None
+    if (box[2] - box[0]) * median_depth / rig.fx < config.min_box_width_m:
+        return None
+    score = float(1.0 - np.exp(-members.size / (4.0 * config.min_cluster_points)))
+    return Detection(box=box, mask=mask, score=score, label="Car", source="stereo")
