@@ -32,14 +32,20 @@ class Detection:
     def __post_init__(self):
         box = tuple(float(v) for v in self.box)
         if len(box) != 4 or not all(np.isfinite(box)):
-            raise InputError(self.source or "detection", f"box must be 4 finite numbers, got {self.box}")
+            raise InputError(
+                self.source or "detection", f"box must be 4 finite numbers, got {self.box}"
+            )
         if not (box[2] > box[0] and box[3] > box[1]):
-            raise InputError(self.source or "detection", f"box {box} is empty (need x2 > x1, y2 > y1)")
+            raise InputError(
+                self.source or "detection", f"box {box} is empty (need x2 > x1, y2 > y1)"
+            )
         object.__setattr__(self, "box", box)
         if self.mask is not None:
             mask = np.asarray(self.mask)
             if mask.ndim != 2:
-                raise InputError(self.source or "detection", f"mask must be (H, W), got {mask.shape}")
+                raise InputError(
+                    self.source or "detection", f"mask must be (H, W), got {mask.shape}"
+                )
             object.__setattr__(self, "mask", mask.astype(bool, copy=False))
 
     @property

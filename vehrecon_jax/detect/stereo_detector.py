@@ -43,6 +43,8 @@ from vehrecon_jax.detect.detection import Detection, mask_box
 from vehrecon_jax.geometry.camera import StereoRig, project
 from vehrecon_jax.stereo.ground_plane import OBJECT
 
+DEFAULT_DETECT = DetectConfig()  # frozen, so a shared default is safe
+
 
 def _footprint(cells: np.ndarray, cell_m: float) -> tuple[float, float]:
     """(length, width) of the minimum-area rectangle around the cells (each a full square)."""
@@ -82,8 +84,11 @@ def _split_cluster(xy: np.ndarray, members: np.ndarray, config: DetectConfig, de
     return [piece for part in parts for piece in _split_cluster(xy, part, config, depth - 1)]
 
 
-def detect_vehicles(layout, rig: StereoRig, config: DetectConfig = DetectConfig()) -> list[Detection]:
-    """Vehicle detections of a frame from its :class:`~vehrecon_jax.stereo.scene_layout.SceneLayout`.
+def detect_vehicles(
+    layout, rig: StereoRig, config: DetectConfig = DEFAULT_DETECT
+) -> list[Detection]:
+    """Vehicle detections of a frame from its scene layout
+    (:class:`~vehrecon_jax.stereo.scene_layout.SceneLayout`).
 
     Returns:
       Detections sorted by decreasing score; an empty list when nothing of vehicle size is seen.
@@ -122,7 +127,9 @@ def detect_vehicles(layout, rig: StereoRig, config: DetectConfig = DetectConfig(
             continue
         length, width = _footprint(np.unique(cell[members], axis=0), config.bev_cell_m)
         top = float(np.percentile(height[indices[members]], 95))
-        if not (config.min_length_m <= length <= config.max_length_m and width <= config.max_width_m):
+        if not (
+            config.min_length_m <= length <= config.max_length_m and width <= config.max_width_m
+        ):
             continue
         if not config.min_top_m <= top <= config.max_top_m:
             continue

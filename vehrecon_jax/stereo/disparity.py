@@ -28,6 +28,8 @@ import numpy as np
 from vehrecon_jax.config import StereoConfig
 from vehrecon_jax.errors import InputError
 
+DEFAULT_STEREO = StereoConfig()  # frozen, so a shared default is safe
+
 _SGBM_MODES = {
     "sgbm": cv2.STEREO_SGBM_MODE_SGBM,
     "sgbm_3way": cv2.STEREO_SGBM_MODE_SGBM_3WAY,
@@ -61,7 +63,7 @@ def _to_gray(image: np.ndarray, name: str) -> np.ndarray:
 def compute_disparity(
     left: np.ndarray,
     right: np.ndarray,
-    config: StereoConfig = StereoConfig(),
+    config: StereoConfig = DEFAULT_STEREO,
     matcher: str | None = None,
 ) -> np.ndarray:
     """Disparity of the left image: ``u_right = u_left - d``.
@@ -79,13 +81,15 @@ def compute_disparity(
     gray_left, gray_right = _to_gray(left, "left image"), _to_gray(right, "right image")
     if gray_left.shape != gray_right.shape:
         raise InputError(
-            "right image", f"size {gray_right.shape[::-1]} differs from the left {gray_left.shape[::-1]}"
+            "right image",
+            f"size {gray_right.shape[::-1]} differs from the left {gray_left.shape[::-1]}",
         )
     matcher = config.matcher if matcher is None else matcher
     if gray_left.shape[1] <= config.num_disparities + config.block_size:
         raise InputError(
             "left image",
-            f"{gray_left.shape[1]} px wide, too narrow for num_disparities={config.num_disparities}",
+            f"{gray_left.shape[1]} px wide, too narrow for "
+            f"num_disparities={config.num_disparities}",
         )
     if matcher == "sgbm":
         return _sgbm(gray_left, gray_right, config)

@@ -8,7 +8,8 @@
   valid pixels takes the smaller (farther) of the two disparities, and the gap before the first
   / after the last valid pixel of a row takes that pixel's value. :func:`d1_error` reports D1 on
   the valid pixels only (``d1_valid``) and after that filling (``d1_all``, the benchmark's
-  "D1-all"; ``d1_valid`` is the devkit's "est" figure), so both figures can be compared with published ones.
+  "D1-all"; ``d1_valid`` is the devkit's "est" figure), so both figures can be compared with
+  published ones.
 """
 
 from __future__ import annotations
@@ -62,7 +63,9 @@ def d1_error(estimate: np.ndarray, ground_truth: np.ndarray) -> DisparityScore:
     estimate = np.asarray(estimate, dtype=np.float64)
     ground_truth = np.asarray(ground_truth, dtype=np.float64)
     if estimate.shape != ground_truth.shape:
-        raise InputError("disparity", f"shape {estimate.shape} differs from ground truth {ground_truth.shape}")
+        raise InputError(
+            "disparity", f"shape {estimate.shape} differs from ground truth {ground_truth.shape}"
+        )
     truth = _valid(ground_truth)
     if not truth.any():
         raise InputError("ground truth", "has no valid pixel")

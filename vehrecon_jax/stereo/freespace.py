@@ -35,6 +35,8 @@ from vehrecon_jax.config import SceneConfig
 from vehrecon_jax.geometry.ground import GroundFrame
 from vehrecon_jax.stereo.ground_plane import GROUND, OBJECT
 
+DEFAULT_SCENE = SceneConfig()  # frozen, so a shared default is safe
+
 
 class FreeSpaceGrid(NamedTuple):
     """Free-space grid map in G (see the module doc for the axes and the unknown-cell rule).
@@ -91,7 +93,7 @@ def build_free_space_grid(
     points_c: np.ndarray,
     labels: np.ndarray,
     frame: GroundFrame,
-    config: SceneConfig = SceneConfig(),
+    config: SceneConfig = DEFAULT_SCENE,
 ) -> FreeSpaceGrid:
     """Counts ground and object points per cell of the grid ``x_G in [0, grid_range_m)``,
     ``y_G in [-grid_lateral_m, grid_lateral_m)`` with cells of ``cell_size_m``.

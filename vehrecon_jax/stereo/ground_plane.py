@@ -35,6 +35,8 @@ from vehrecon_jax.config import SceneConfig
 from vehrecon_jax.errors import InputError
 from vehrecon_jax.geometry.ground import GroundPlane
 
+DEFAULT_SCENE = SceneConfig()  # frozen, so a shared default is safe
+
 #: Point classes of :attr:`GroundPlaneFit.labels`.
 GROUND, OBJECT, IGNORED = 0, 1, 2
 
@@ -78,7 +80,9 @@ def _planes_from_triples(triples: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     return normal, offset, ok
 
 
-def _refine(points: np.ndarray, normal: np.ndarray, offset: float, inlier_m: float, rounds: int = 3):
+def _refine(
+    points: np.ndarray, normal: np.ndarray, offset: float, inlier_m: float, rounds: int = 3
+):
     for _ in range(rounds):
         inliers = np.abs(points @ normal + offset) <= inlier_m
         if inliers.sum() < 3:
@@ -96,7 +100,7 @@ def _refine(points: np.ndarray, normal: np.ndarray, offset: float, inlier_m: flo
 
 def fit_plane_ransac(
     points: np.ndarray,
-    config: SceneConfig = SceneConfig(),
+    config: SceneConfig = DEFAULT_SCENE,
     source: str = "point cloud",
 ) -> tuple[GroundPlane, int, float]:
     """RANSAC + least-squares plane through ``points`` (M, 3) in C under the ground prior.
@@ -111,7 +115,9 @@ def fit_plane_ransac(
     points = np.asarray(points, dtype=np.float64)
     points = points[np.all(np.isfinite(points), axis=1)]
     if points.shape[0] < 3:
-        raise InputError(source, f"{points.shape[0]} usable points, a ground plane needs at least 3")
+        raise InputError(
+            source, f"{points.shape[0]} usable points, a ground plane needs at least 3"
+        )
     rng = np.random.default_rng(config.seed)
     if points.shape[0] > _MAX_CANDIDATES:
         points = points[rng.choice(points.shape[0], _MAX_CANDIDATES, replace=False)]
@@ -126,8 +132,8 @@ def fit_plane_ransac(
         raise InputError(
             source,
             f"no plane within {config.max_plane_tilt_deg:g} deg of level and "
-            f"{config.camera_height_tolerance_m:g} m of the {config.prior_camera_height_m:g} m camera "
-            "height was found (is the road visible?)",
+            f"{config.camera_height_tolerance_m:g} m of the "
+            f"{config.prior_camera_height_m:g} m camera height was found (is the road visible?)",
         )
     normal, offset = normal[ok], offset[ok]
     counts = np.zeros(normal.shape[0], dtype=np.int64)
@@ -135,7 +141,9 @@ def fit_plane_ransac(
         dist = np.abs(normal[start : start + 64] @ points.T + offset[start : start + 64, None])
         counts[start : start + 64] = (dist <= config.ransac_inlier_m).sum(axis=1)
     best = int(np.argmax(counts))
-    n, d, n_inliers, rms = _refine(points, normal[best], float(offset[best]), config.ransac_inlier_m)
+    n, d, n_inliers, rms = _refine(
+        points, normal[best], float(offset[best]), config.ransac_inlier_m
+    )
     return GroundPlane(n, d), n_inliers, rms
 
 
@@ -150,13 +158,17 @@ def height_sigma(plane: GroundPlane, points: np.ndarray, depth_sigma: np.ndarray
 
 
 def classify_points(
-    plane: GroundPlane, points: np.ndarray, depth_sigma: np.ndarray, config: SceneConfig = SceneConfig()
+    plane: GroundPlane,
+    points: np.ndarray,
+    depth_sigma: np.ndarray,
+    config: SceneConfig = DEFAULT_SCENE,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Labels (GROUND / OBJECT / IGNORED) and heights of points (step 4 of the module doc)."""
     points = np.asarray(points, dtype=np.float64)
     height = plane.signed_distance(points)
     tolerance = np.maximum(
-        config.ransac_inlier_m, config.ground_sigma_factor * height_sigma(plane, points, depth_sigma)
+        config.ransac_inlier_m,
+        config.ground_sigma_factor * height_sigma(plane, points, depth_sigma),
     )
     labels = np.full(points.shape[0], IGNORED, dtype=np.int8)
     labels[np.abs(height) <= tolerance] = GROUND
@@ -164,7 +176,7 @@ def classify_points(
     return labels, height.astype(np.float32)
 
 
-def fit_ground_plane(cloud, config: SceneConfig = SceneConfig()) -> GroundPlaneFit:
+def fit_ground_plane(cloud, config: SceneConfig = DEFAULT_SCENE) -> GroundPlaneFit:
     """Ground plane of a :class:`~vehrecon_jax.stereo.pointcloud.PointCloud` and the split of its
     points into X_Omega and X_Obj.
 

@@ -49,7 +49,9 @@ class PointCloud(NamedTuple):
         """Indices of the points whose pixel lies in ``mask`` ((H, W) bool); may be empty."""
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != self.index_map.shape:
-            raise InputError("mask", f"shape {mask.shape} differs from the image {self.index_map.shape}")
+            raise InputError(
+                "mask", f"shape {mask.shape} differs from the image {self.index_map.shape}"
+            )
         indices = self.index_map[mask]
         return indices[indices >= 0]
 

@@ -19,6 +19,9 @@ from vehrecon_jax.stereo.freespace import FreeSpaceGrid, build_free_space_grid
 from vehrecon_jax.stereo.ground_plane import GroundPlaneFit, fit_ground_plane
 from vehrecon_jax.stereo.pointcloud import PointCloud, point_cloud_from_disparity
 
+DEFAULT_SCENE = SceneConfig()  # frozen, so a shared default is safe
+DEFAULT_STEREO = StereoConfig()  # frozen, so a shared default is safe
+
 
 class SceneLayout(NamedTuple):
     disparity: np.ndarray  # (H, W) float32, NaN invalid
@@ -31,8 +34,8 @@ class SceneLayout(NamedTuple):
 def scene_layout_from_disparity(
     disparity: np.ndarray,
     rig: StereoRig,
-    stereo: StereoConfig = StereoConfig(),
-    scene: SceneConfig = SceneConfig(),
+    stereo: StereoConfig = DEFAULT_STEREO,
+    scene: SceneConfig = DEFAULT_SCENE,
     source: str = "disparity",
 ) -> SceneLayout:
     """Points, ground plane and free-space grid of a given disparity map."""
@@ -49,8 +52,8 @@ def scene_layout(
     left: np.ndarray,
     right: np.ndarray,
     rig: StereoRig,
-    stereo: StereoConfig = StereoConfig(),
-    scene: SceneConfig = SceneConfig(),
+    stereo: StereoConfig = DEFAULT_STEREO,
+    scene: SceneConfig = DEFAULT_SCENE,
 ) -> SceneLayout:
     """Matches the pair (``stereo.matcher``) and builds the layout from its disparity."""
     disparity = compute_disparity(left, right, stereo)

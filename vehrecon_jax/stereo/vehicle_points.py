@@ -31,6 +31,8 @@ from vehrecon_jax.geometry.ground import GroundFrame
 from vehrecon_jax.stereo.ground_plane import OBJECT, GroundPlaneFit
 from vehrecon_jax.stereo.pointcloud import PointCloud
 
+DEFAULT_SCENE = SceneConfig()  # frozen, so a shared default is safe
+
 
 class NoVehiclePoints(InputError):
     """A detection without usable stereo points (empty mask, no valid disparity in it, or only
@@ -103,7 +105,7 @@ def extract_vehicle_points(
     frame: GroundFrame,
     mask: np.ndarray,
     left_box,
-    config: SceneConfig = SceneConfig(),
+    config: SceneConfig = DEFAULT_SCENE,
     source: str = "detection",
 ) -> VehicleObservation:
     """X_v, ^l B and ^r B of one detection (steps in the module doc).
@@ -117,11 +119,15 @@ def extract_vehicle_points(
         raise NoVehiclePoints(source, "mask is empty")
     indices = cloud.indices_in_mask(mask)
     if indices.size == 0:
-        raise NoVehiclePoints(source, f"none of the mask's {int(mask.sum())} pixels has a valid disparity")
+        raise NoVehiclePoints(
+            source, f"none of the mask's {int(mask.sum())} pixels has a valid disparity"
+        )
     n_mask_points = int(indices.size)
     indices = indices[ground.labels[indices] == OBJECT]
     if indices.size == 0:
-        raise NoVehiclePoints(source, f"all {n_mask_points} points of the mask are ground or below it")
+        raise NoVehiclePoints(
+            source, f"all {n_mask_points} points of the mask are ground or below it"
+        )
     xy = frame.to_ground(cloud.points[indices].astype(np.float64))[:, :2]
     indices = indices[largest_bev_component(xy, config.vehicle_cluster_cell_m)]
     indices = indices[voxel_subsample(cloud.points[indices], config.max_vehicle_points)]

@@ -1,0 +1,67 @@
+"""``vehrecon detect``: vehicle boxes and masks of a stereo frame, written as a detections file."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from vehrecon_jax.config import load_config
+from vehrecon_jax.data.kitti import read_calib, read_labels, read_stereo_pair, write_image
+from vehrecon_jax.detect.detections_file import read_detections, write_detections
+from vehrecon_jax.detect.from_labels import detections_from_labels
+from vehrecon_jax.detect.overlay import detections_overlay
+from vehrecon_jax.detect.stereo_detector import detect_vehicles
+from vehrecon_jax.errors import InputError
+from vehrecon_jax.stereo.scene_layout import scene_layout
+
+log = logging.getLogger(__name__)
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "detect",
+        help="detect vehicles (boxes + masks) in a stereo frame",
+        description="Detect vehicles in the left image and write them in the detections format "
+        "(docs/detections_format.md). Sources: 'stereo' (weight-free: ground removal and "
+        "bird's-eye clustering), 'labels' (KITTI label file given with --labels; masks = box "
+        "pixels whose stereo point lies in the 3D box), or a detections file to re-read "
+        "(validates and re-writes it).",
+    )
+    parser.add_argument("--left", type=Path, required=True, help="left (reference) image")
+    parser.add_argument("--right", type=Path, required=True, help="right image")
+    parser.add_argument("--calib", type=Path, required=True, help="KITTI calibration (P2, P3)")
+    parser.add_argument("--out", type=Path, required=True, help="output detections JSON")
+    parser.add_argument("--source", help="stereo | labels | PATH (overrides [detect].source)")
+    parser.add_argument("--labels", type=Path, help="KITTI label file, for --source labels")
+    parser.add_argument("--mask-format", choices=("rle", "png"), default="rle")
+    parser.add_argument("--overlay", type=Path, help="also save the detections drawn on the image")
+    parser.add_argument("--config", type=Path, help="TOML config")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    config = load_config(args.config)
+    source = args.source or config.detect.source
+    left, right = read_stereo_pair(args.left, args.right)
+    rig = read_calib(args.calib).rig
+    image_shape = left.shape[:2]
+    if source == "stereo":
+        layout = scene_layout(left, right, rig, config.stereo, config.scene)
+        detections = detect_vehicles(layout, rig, config.detect)
+    elif source == "labels":
+        if args.labels is None:
+            raise InputError("--labels", "source 'labels' needs a KITTI label file (--labels FILE)")
+        layout = scene_layout(left, right, rig, config.stereo, config.scene)
+        detections = detections_from_labels(
+            read_labels(args.labels), layout.cloud, rig, config.detect, source=str(args.labels)
+        )
+    else:
+        detections = read_detections(source, image_shape)
+    write_detections(
+        args.out, detections, image_shape, image=str(args.left), mask_format=args.mask_format
+    )
+    print(f"{args.out}: {len(detections)} detections ({source})")
+    if args.overlay:
+        write_image(args.overlay, detections_overlay(left, detections))
+    return 0
