@@ -1,0 +1,42 @@
+"""Each ablation config of experiments/configs loads with the package's loader and names its
+variant (paper, "Test setup": Base, Base+S, Base+S+P+O, Base+K+W, Full; plus Full+refine).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from vehrecon_jax.config import VARIANTS, Config, load_config
+
+CONFIGS = Path(__file__).resolve().parents[2] / "experiments" / "configs"
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_config_loads_and_names_its_variant(variant):
+    config = load_config(CONFIGS / f"{variant}.toml")
+    assert config.energy.variant == variant
+    # only Full+refine turns the gradient refinement on
+    assert config.smc.refine is (variant == "full_refine")
+
+
+def test_one_config_per_variant_and_nothing_else():
+    assert sorted(p.stem for p in CONFIGS.glob("*.toml")) == sorted(VARIANTS)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_configs_change_only_the_variant_and_refinement(variant):
+    """Every other parameter keeps the paper's default, so the variants differ in terms only."""
+    config = load_config(CONFIGS / f"{variant}.toml")
+    default = Config()
+    assert config.stereo == default.stereo
+    assert config.scene == default.scene
+    assert config.shape == default.shape
+    assert config.cnn == default.cnn
+    assert config.detect == default.detect
+    for name in ("w_3d", "w_keypoint", "w_wireframe", "w_position", "w_orientation", "w_shape"):
+        assert getattr(config.energy, name) == getattr(default.energy, name)
+    assert config.smc.n_particles == 200
+    assert config.smc.n_iterations == 10
+    assert config.smc.n_seeds == 10
