@@ -1,0 +1,95 @@
+"""Figures of a learned ASM: the paper's ASM figure (mean model and every type mode, crease edges
+red, semantic edges blue, mesh black, appearance keypoints green) and the RMSE-vs-components
+figure ("RMSE of the ASM fitting to the individual considered vehicle types")."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+
+from vehrecon_jax.data.atomic import atomic_write_bytes
+from vehrecon_jax.shape import topology as topo
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _draw_model(ax, points, title, elev=18, azim=-125):
+    body = points
+    for tri in topo.FACES:
+        loop = body[np.r_[tri, tri[0]]]
+        ax.plot(loop[:, 0], loop[:, 1], loop[:, 2], color="0.15", lw=0.25, alpha=0.5)
+    for (a, b), semantic in zip(topo.EDGES, topo.EDGE_SEMANTIC, strict=True):
+        seg = body[[a, b]]
+        ax.plot(
+            seg[:, 0], seg[:, 1], seg[:, 2], color="tab:blue" if semantic else "tab:red", lw=1.4
+        )
+    app = body[topo.APPEARANCE]
+    ax.scatter(app[:, 0], app[:, 1], app[:, 2], color="tab:green", s=7, depthshade=False)
+    ax.set_title(title, fontsize=9)
+    ax.view_init(elev=elev, azim=azim)
+    ax.set_xlim(-2.9, 2.9)
+    ax.set_ylim(-1.3, 1.3)
+    ax.set_zlim(0, 2.2)
+    ax.set_box_aspect((5.8, 2.6, 2.2), zoom=1.3)
+    ax.set_axis_off()
+
+
+def _save(fig, path: Path) -> None:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def modes_figure(path: str | Path, mean, basis, type_names, type_modes, subtitle: str = "") -> None:
+    """Mean model and ``M(gamma^tau)`` of every type (paper's ASM figure)."""
+    plt = _pyplot()
+    n = 1 + len(type_names)
+    cols = 4
+    rows = int(np.ceil(n / cols))
+    fig = plt.figure(figsize=(3.4 * cols, 3.0 * rows))
+    shapes = [np.asarray(mean)] + [
+        np.asarray(mean) + np.tensordot(np.asarray(g), np.asarray(basis), axes=(-1, 0))
+        for g in type_modes
+    ]
+    titles = ["mean"] + [
+        f"{t}: gamma=({', '.join(f'{v:+.2f}' for v in g)})"
+        for t, g in zip(type_names, type_modes, strict=True)
+    ]
+    for i, (shape, title) in enumerate(zip(shapes, titles, strict=True)):
+        ax = fig.add_subplot(rows, cols, i + 1, projection="3d")
+        _draw_model(ax, shape, title)
+    fig.suptitle(
+        "ASM: mean and type modes (crease red, semantic blue, mesh black, appearance green)"
+        + (f"\n{subtitle}" if subtitle else ""),
+        fontsize=10,
+    )
+    _save(fig, Path(path))
+    plt.close(fig)
+
+
+def rmse_figure(path: str | Path, type_names, rmse: np.ndarray, subtitle: str = "") -> None:
+    """RMSE (m) of ``M(gamma^tau)`` vs ``m^tau`` as a function of the number of components."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    n = np.arange(1, rmse.shape[1] + 1)
+    for name, row in zip(type_names, rmse, strict=True):
+        ax.plot(n, row, marker="o", ms=3, label=name)
+    ax.set_xlabel("number of principal components n_s")
+    ax.set_ylabel("keypoint RMSE of the type mode [m]")
+    ax.set_title(
+        "RMSE of the ASM fitting to the vehicle types" + (f"\n{subtitle}" if subtitle else ""),
+        fontsize=10,
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    _save(fig, Path(path))
+    plt.close(fig)
