@@ -77,6 +77,7 @@ class SceneConfig:
     ransac_iterations: int = 500
     ransac_inlier_m: float = 0.10
     ransac_max_depth_m: float = 30.0  # only nearer points vote (their heights are accurate)
+    ransac_min_inlier_fraction: float = 0.10  # of the candidates (points below the camera)
     prior_camera_height_m: float = 1.65
     camera_height_tolerance_m: float = 0.6  # accepted planes: |d - prior| <= this
     max_plane_tilt_deg: float = 15.0  # accepted planes: angle(n, -y_C) <= this
@@ -175,14 +176,65 @@ class SMCConfig:
 
 @dataclasses.dataclass(frozen=True)
 class CNNConfig:
-    """Multi-branch CNN (paper, "Multi-branch CNN")."""
+    """Multi-branch CNN (paper, "Multi-branch CNN"; training: "Parameter setting and training").
+
+    ``input_size`` is the crop size the network is trained for (paper: 224); the weights folder
+    records it, and inference uses the recorded one. The narrow configuration is trained at a
+    smaller size on CPU (see ``docs/benchmarks.md``).
+    """
 
     weights: str = ""  # empty: no CNN; the CNN terms fall back to uninformative observations
     width: str = "narrow"  # "vgg19" | "narrow"
     input_size: int = 224
+    viewpoint_levels: tuple[int, ...] = (8, 16, 32, 64)  # hierarchical bins, coarse to fine
+    preprocessing: str = "centre"  # "centre" | "torchvision" | "caffe" (imported VGG19)
+    freeze_input_branch: bool = False  # paper: frozen (ImageNet-initialised); here from scratch
+    # Training (paper: Adam beta1 0.9, beta2 0.999, lr 1e-4, batch 50, x0.1 after 5 epochs
+    # without validation improvement, dropout 0.5 on the FC layers).
+    learning_rate: float = 1e-4
+    adam_b1: float = 0.9
+    adam_b2: float = 0.999
+    batch_size: int = 50
+    epochs: int = 30
+    plateau_patience: int = 5
+    plateau_factor: float = 0.1
+    dropout_rate: float = 0.5
+    # Augmentation (paper): occluding clip of 0-20% of the box width, gamma in [0.1, 2.0].
+    max_occlusion: float = 0.2
+    gamma_min: float = 0.1
+    gamma_max: float = 2.0
+    # Targets and loss (not in the paper; see vehrecon_jax/cnn/train.py).
+    keypoint_sigma: float = 0.02  # Gaussian blob sigma, fraction of the crop size
+    wireframe_sigma: float = 0.012
+    heatmap_pos_weight: float = 10.0  # BCE weight 1 + w * target against the sparse positives
+    heatmap_loss_weight: float = 1.0
+    # Rendered training data (vehrecon_jax/cnn/training_data.py).
+    n_train: int = 2000
+    n_val: int = 300
+    train_template_seed: int = 0  # template vehicle set for training crops
+    val_template_seed: int = 1  # a different (held-out) set for validation crops
+    seed: int = 0
 
     def __post_init__(self):
         _choice("width", self.width, ("vgg19", "narrow"))
+        _choice("preprocessing", self.preprocessing, ("centre", "torchvision", "caffe"))
+        if self.input_size <= 0 or self.input_size % 16:
+            raise ValueError(f"input_size must be a positive multiple of 16, got {self.input_size}")
+        levels = tuple(int(n) for n in self.viewpoint_levels)
+        if not levels or levels[0] < 1 or any(b % a for a, b in zip(levels[:-1], levels[1:])):
+            raise ValueError(f"viewpoint_levels must be positive and each divide the next: {levels}")
+        object.__setattr__(self, "viewpoint_levels", levels)
+        for name in ("learning_rate", "batch_size", "epochs", "plateau_patience", "n_train",
+                     "n_val", "keypoint_sigma", "wireframe_sigma"):
+            _positive(name, getattr(self, name))
+        if not 0 < self.plateau_factor < 1:
+            raise ValueError("plateau_factor must be in (0, 1)")
+        if not 0 <= self.dropout_rate < 1:
+            raise ValueError("dropout_rate must be in [0, 1)")
+        if not 0 <= self.max_occlusion < 1:
+            raise ValueError("max_occlusion must be in [0, 1)")
+        if not 0 < self.gamma_min <= self.gamma_max:
+            raise ValueError("need 0 < gamma_min <= gamma_max")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -10,6 +10,8 @@ Method:
    a vehicle: tilt ``angle(n, -y_C) <= max_plane_tilt_deg`` and camera height
    ``|d - prior_camera_height_m| <= camera_height_tolerance_m``. The admissible plane with the
    most points within ``ransac_inlier_m`` wins (all samples scored at once, vectorised).
+   It must hold at least ``ransac_min_inlier_fraction`` of the candidates: a plane through three
+   nearly collinear points of a wall or a car can satisfy the prior by chance.
 3. Refinement: total least squares (the smallest right singular vector of the centred inliers),
    repeated three times with the inliers re-selected, which removes RANSAC's sample noise.
 4. Classification of *all* points by their height ``h = n.X + d`` above the plane: a point is a
@@ -110,7 +112,8 @@ def fit_plane_ransac(
     Returns:
       (plane, n_inliers, rms_m).
     Raises:
-      InputError: fewer than 3 points, or no sampled plane satisfies the prior.
+      InputError: fewer than 3 points, no sampled plane satisfies the prior, or the best one
+        holds too few inliers.
     """
     points = np.asarray(points, dtype=np.float64)
     points = points[np.all(np.isfinite(points), axis=1)]
@@ -144,6 +147,19 @@ def fit_plane_ransac(
     n, d, n_inliers, rms = _refine(
         points, normal[best], float(offset[best]), config.ransac_inlier_m
     )
+    tilt = float(np.degrees(np.arccos(np.clip(-n[1], -1.0, 1.0))))
+    if tilt > config.max_plane_tilt_deg or abs(d - config.prior_camera_height_m) > (
+        config.camera_height_tolerance_m
+    ):
+        raise InputError(
+            source, f"the refined plane left the prior (tilt {tilt:.1f} deg, height {d:.2f} m)"
+        )
+    if n_inliers < config.ransac_min_inlier_fraction * points.shape[0]:
+        raise InputError(
+            source,
+            f"the best plane within the prior holds only {n_inliers} of {points.shape[0]} points "
+            f"(< {100 * config.ransac_min_inlier_fraction:g} %): no road surface found",
+        )
     return GroundPlane(n, d), n_inliers, rms
 
 

@@ -1,0 +1,60 @@
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from vehrecon_jax.config import SceneConfig
+from vehrecon_jax.geometry.ground import GroundFrame
+from vehrecon_jax.stereo.freespace import build_free_space_grid, free_space_from_counts
+from vehrecon_jax.stereo.ground_plane import GROUND, IGNORED, OBJECT
+
+
+def test_rho_of_hand_made_counts():
+    n_ground = np.array([[3, 0, 0], [1, 5, 0]])
+    n_object = np.array([[1, 2, 0], [1, 0, 0]])
+    grid = free_space_from_counts(n_ground, n_object, origin=(0.0, -0.375), cell_size=0.25)
+    np.testing.assert_allclose(grid.rho, [[0.75, 0.0, 0.0], [0.5, 1.0, 0.0]])
+    np.testing.assert_array_equal(grid.known, [[True, True, False], [True, True, False]])
+    assert grid.rho.dtype == np.float32 and 0 <= grid.rho.min() and grid.rho.max() <= 1
+
+
+def test_points_land_in_their_cells():
+    frame = GroundFrame.level(1.65)  # G: x forward (= z_C), y left (= -x_C), z up (= -y_C)
+    config = SceneConfig(cell_size_m=0.5, grid_range_m=10.0, grid_lateral_m=5.0)
+    # in C: (x right, y down, z forward). Road at y = 1.65.
+    points = np.array(
+        [
+            [0.1, 1.65, 2.2],  # ground, x_G 2.2, y_G -0.1
+            [0.2, 1.60, 2.4],  # ground, same cell
+            [0.3, 0.8, 2.3],  # object, same cell
+            [-1.2, 1.0, 7.9],  # object, x_G 7.9, y_G 1.2
+            [0.0, 1.0, 50.0],  # outside the grid: not counted
+            [0.0, 1.65, 3.0],  # ignored label
+        ]
+    )
+    labels = np.array([GROUND, GROUND, OBJECT, OBJECT, OBJECT, IGNORED])
+    grid = build_free_space_grid(points, labels, frame, config)
+    assert grid.rho.shape == (20, 20)
+    np.testing.assert_allclose(grid.origin, [0.0, -5.0])
+    i, j = grid.cell_index(np.array([2.2, -0.1]))
+    assert (grid.n_ground[i, j], grid.n_object[i, j]) == (2, 1)
+    assert grid.rho[i, j] == pytest.approx(2 / 3)
+    i, j = grid.cell_index(np.array([7.9, 1.2]))
+    assert grid.rho[i, j] == 0.0 and grid.known[i, j]
+    assert grid.known.sum() == 2 and grid.n_ground.sum() == 2 and grid.n_object.sum() == 2
+    xs, ys = grid.cell_centers()
+    assert xs[i] - 0.25 <= 7.9 < xs[i] + 0.25 and ys[j] - 0.25 <= 1.2 < ys[j] + 0.25
+
+
+def test_grid_is_a_jittable_pytree():
+    grid = free_space_from_counts(np.ones((4, 3)), np.zeros((4, 3)), (0.0, 0.0), 0.25)
+    leaves = jax.tree_util.tree_leaves(grid)
+    assert len(leaves) == 6
+
+    @jax.jit
+    def free_area(g):
+        return jnp.sum(g.rho * g.known) * g.cell_size**2
+
+    assert float(free_area(grid)) == pytest.approx(12 * 0.0625)
