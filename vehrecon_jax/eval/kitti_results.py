@@ -1,0 +1,284 @@
+"""Evaluate a folder of KITTI-format predictions against a KITTI-layout ground-truth root.
+
+Inputs
+    ``PRED/label_2/<id>.txt``: one row per predicted vehicle in the KITTI result format (16
+    fields, the last the score). Every frame with a prediction file is evaluated (an empty file
+    means "no vehicle found"), as the devkit evaluates the frames it finds results for.
+    ``GT/label_2/<id>.txt`` (or ``GT/training/label_2``): the reference labels; ``GT/calib`` is
+    optional (it gives the rig for the camera centre and the depth sigma of the distance bins);
+    ``GT/velodyne/<id>.bin`` and ``PRED/mesh/<id>_<row>.{obj,ply,off,stl}`` (the fitted mesh of
+    prediction row ``row``, 0-based, in its vehicle frame V: x forward, y left, z up, origin at
+    the bottom centre) are needed only for the Velodyne RMSE.
+
+Which vehicles count
+    AP / AOS / OS: the devkit's rules for class *Car* (:mod:`vehrecon_jax.eval.detection`).
+    Pose and shape metrics: per frame, predictions of type Car or Van are matched one-to-one to
+    reference Cars and Vans by 2D IoU (:func:`vehrecon_jax.eval.matching.match_by_iou`, IoU >=
+    ``match_iou``); at each difficulty, the pairs whose reference is a *Car* within the level
+    are evaluated, so vans are ignored as the devkit ignores them (a prediction on a van is
+    absorbed by it instead of being matched to a neighbouring car). ``recall`` is the percentage
+    of the level's reference cars that have a partner, ``n`` the number of evaluated pairs, and
+    every percentage of the pose table is taken over those ``n`` pairs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from vehrecon_jax.data.kitti import Calibration, Label, read_calib, read_labels, read_velodyne
+from vehrecon_jax.errors import InputError
+from vehrecon_jax.eval.detection import FrameObjects, evaluate_detection
+from vehrecon_jax.eval.difficulty import DIFFICULTIES, within_level
+from vehrecon_jax.eval.matching import DEFAULT_MATCH_IOU, match_by_iou
+from vehrecon_jax.eval.pose import (
+    DEFAULT_UP,
+    distance_bin_summary,
+    heading_errors_deg,
+    lateral_longitudinal_summary,
+    pose_summary,
+    position_errors,
+)
+from vehrecon_jax.eval.shape import dimension_errors, rmse_summary, velodyne_surface_rmse
+from vehrecon_jax.geometry.camera import SIGMA_DISPARITY_PX
+
+#: Types that take part in the pose matching (case-insensitive); only Cars are evaluated.
+MATCH_TYPES = ("car", "van")
+MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl")
+
+
+@dataclasses.dataclass(frozen=True)
+class FramePair:
+    """One frame's predictions and references (files already read)."""
+
+    frame_id: str
+    predictions: list[Label]
+    references: list[Label]
+    calib: Calibration | None
+    velodyne_path: Path | None
+    mesh_dir: Path | None
+
+
+def resolve_label_root(root: str | Path) -> Path:
+    """``ROOT/training`` when it holds ``label_2``, else ``ROOT`` itself (which must)."""
+    root = Path(root)
+    for candidate in (root / "training", root):
+        if (candidate / "label_2").is_dir():
+            return candidate
+    raise InputError(root, "no label_2/ folder (nor training/label_2/): not a KITTI layout")
+
+
+def load_pairs(pred_dir: str | Path, gt_root: str | Path) -> list[FramePair]:
+    pred_dir = Path(pred_dir)
+    labels_dir = pred_dir / "label_2"
+    if not labels_dir.is_dir():
+        raise InputError(pred_dir, "no label_2/ folder of predictions")
+    frame_ids = sorted(p.stem for p in labels_dir.glob("*.txt"))
+    if not frame_ids:
+        raise InputError(labels_dir, "no prediction files (*.txt)")
+    gt_dir = resolve_label_root(gt_root)
+    pairs = []
+    for frame_id in frame_ids:
+        pred_path = labels_dir / f"{frame_id}.txt"
+        predictions = read_labels(pred_path)
+        for number, label in enumerate(predictions, start=1):
+            if label.score is None:
+                raise InputError(
+                    f"{pred_path}:{number}", "prediction row has no score (16th field)"
+                )
+        gt_path = gt_dir / "label_2" / f"{frame_id}.txt"
+        if not gt_path.is_file():
+            raise InputError(gt_path, f"no reference labels for predicted frame {frame_id}")
+        calib_path = gt_dir / "calib" / f"{frame_id}.txt"
+        velodyne_path = gt_dir / "velodyne" / f"{frame_id}.bin"
+        mesh_dir = pred_dir / "mesh"
+        pairs.append(
+            FramePair(
+                frame_id=frame_id,
+                predictions=predictions,
+                references=read_labels(gt_path),
+                calib=read_calib(calib_path) if calib_path.is_file() else None,
+                velodyne_path=velodyne_path if velodyne_path.is_file() else None,
+                mesh_dir=mesh_dir if mesh_dir.is_dir() else None,
+            )
+        )
+    return pairs
+
+
+def _find_mesh(mesh_dir: Path | None, frame_id: str, row: int) -> Path | None:
+    if mesh_dir is None:
+        return None
+    for suffix in MESH_SUFFIXES:
+        path = mesh_dir / f"{frame_id}_{row}{suffix}"
+        if path.is_file():
+            return path
+    return None
+
+
+def _load_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many types for unreadable files
+        raise InputError(path, f"not a readable mesh ({exc})") from None
+    if len(mesh.faces) == 0:
+        raise InputError(path, "mesh has no faces")
+    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces)
+
+
+@dataclasses.dataclass
+class _MatchedVehicles:
+    """Per matched pair: the reference's difficulty flags and every per-vehicle error."""
+
+    in_level: dict = dataclasses.field(default_factory=lambda: {d: [] for d in DIFFICULTIES})
+    position: list = dataclasses.field(default_factory=list)
+    longitudinal: list = dataclasses.field(default_factory=list)
+    lateral: list = dataclasses.field(default_factory=list)
+    distance: list = dataclasses.field(default_factory=list)
+    heading_deg: list = dataclasses.field(default_factory=list)
+    pred_dimensions: list = dataclasses.field(default_factory=list)
+    ref_dimensions: list = dataclasses.field(default_factory=list)
+    velodyne_rmse: list = dataclasses.field(default_factory=list)
+
+
+def _is_car(label: Label) -> bool:
+    return label.type.lower() == "car"
+
+
+def evaluate_pairs(
+    pairs: Sequence[FramePair],
+    match_iou: float = DEFAULT_MATCH_IOU,
+    velodyne: bool = False,
+    box_margin_m: float = 0.0,
+    sigma_disparity_px: float = SIGMA_DISPARITY_PX,
+) -> dict:
+    """Every metric, one summary per difficulty (module docstring); JSON-ready."""
+    matched = _MatchedVehicles()
+    n_ref = {d: 0 for d in DIFFICULTIES}
+    rig = next((pair.calib.rig for pair in pairs if pair.calib is not None), None)
+    for pair in pairs:
+        for label in pair.references:
+            if _is_car(label):
+                for d in DIFFICULTIES:
+                    n_ref[d] += within_level(label.truncated, label.occluded, label.bbox, d)
+        pred_rows = [i for i, p in enumerate(pair.predictions) if p.type.lower() in MATCH_TYPES]
+        ref_rows = [i for i, r in enumerate(pair.references) if r.type.lower() in MATCH_TYPES]
+        matches = match_by_iou(
+            np.array([pair.predictions[i].bbox for i in pred_rows]).reshape(-1, 4),
+            np.array([pair.references[i].bbox for i in ref_rows]).reshape(-1, 4),
+            match_iou,
+        )
+        matches = [
+            (pred_rows[p], ref_rows[r])
+            for p, r, _ in matches
+            if _is_car(pair.references[ref_rows[r]])
+        ]
+        if not matches:
+            continue
+        preds = [pair.predictions[p] for p, _ in matches]
+        refs = [pair.references[r] for _, r in matches]
+        centre = (0.0, 0.0, 0.0) if pair.calib is None else -np.asarray(pair.calib.rig.offset)
+        errors = position_errors(
+            [p.location for p in preds], [r.location for r in refs], DEFAULT_UP, centre
+        )
+        matched.position.extend(errors.euclidean)
+        matched.longitudinal.extend(errors.longitudinal)
+        matched.lateral.extend(errors.lateral)
+        matched.distance.extend(errors.distance)
+        matched.heading_deg.extend(
+            heading_errors_deg([p.rotation_y for p in preds], [r.rotation_y for r in refs])
+        )
+        matched.pred_dimensions.extend(p.dimensions for p in preds)
+        matched.ref_dimensions.extend(r.dimensions for r in refs)
+        for d in DIFFICULTIES:
+            matched.in_level[d].extend(
+                within_level(r.truncated, r.occluded, r.bbox, d) for r in refs
+            )
+        matched.velodyne_rmse.extend(
+            _velodyne_rmse(pair, matches, box_margin_m) if velodyne else [None] * len(matches)
+        )
+    frames_detections = [FrameObjects.from_labels(pair.predictions) for pair in pairs]
+    frames_references = [FrameObjects.from_labels(pair.references) for pair in pairs]
+    results: dict = {}
+    for d in DIFFICULTIES:
+        keep = np.array(matched.in_level[d], dtype=bool)
+        pick = lambda values, keep=keep: np.asarray(values, dtype=np.float64)[keep]  # noqa: E731
+        summary = pose_summary(pick(matched.position), pick(matched.heading_deg))
+        summary["n_gt"] = n_ref[d]
+        summary["recall"] = None if n_ref[d] == 0 else 100.0 * summary["n"] / n_ref[d]
+        summary.update(
+            lateral_longitudinal_summary(pick(matched.lateral), pick(matched.longitudinal))
+        )
+        dims = dimension_errors(
+            np.asarray(matched.pred_dimensions, dtype=np.float64).reshape(-1, 3)[keep],
+            np.asarray(matched.ref_dimensions, dtype=np.float64).reshape(-1, 3)[keep],
+        )
+        summary.update({f"dim_{key}": value for key, value in dims.items()})
+        rmse = rmse_summary([v for v, k in zip(matched.velodyne_rmse, keep, strict=True) if k])
+        summary["velodyne_rmse_median_m"] = rmse["median_m"]
+        summary["velodyne_rmse_mean_m"] = rmse["mean_m"]
+        summary["velodyne_n"] = rmse["n"]
+        detection = evaluate_detection(frames_references, frames_detections, d)
+        summary["ap"] = detection.ap
+        summary["aos"] = detection.aos
+        summary["os"] = detection.os
+        summary["by_distance"] = distance_bin_summary(
+            pick(matched.distance),
+            pick(matched.position),
+            pick(matched.heading_deg),
+            rig,
+            sigma_disparity_px,
+        )
+        results[d] = summary
+    results["settings"] = {
+        "frames": len(pairs),
+        "match_iou": match_iou,
+        "match_types": list(MATCH_TYPES),
+        "evaluated_type": "Car",
+        "position_error": "Euclidean error of label locations in the camera x-z plane",
+        "heading_error": "|wrap(rotation_y_pred - rotation_y_ref)| in degrees",
+        "detection": "KITTI devkit 2D AP/AOS, class Car, IoU > 0.7, 40 recall positions",
+        "sigma_disparity_px": sigma_disparity_px,
+        "rig_for_depth_sigma": None if rig is None else {"fx": rig.fx, "baseline_m": rig.baseline},
+        "velodyne": velodyne,
+        "box_margin_m": box_margin_m,
+        "percentages": "t*, theta*, recall, ap, aos, os are percent",
+    }
+    return results
+
+
+def _velodyne_rmse(pair: FramePair, matches, box_margin_m: float) -> list[float | None]:
+    if pair.velodyne_path is None or pair.calib is None:
+        return [None] * len(matches)
+    points = None
+    values: list[float | None] = []
+    for pred_row, ref_row in matches:
+        mesh_path = _find_mesh(pair.mesh_dir, pair.frame_id, pred_row)
+        if mesh_path is None:
+            values.append(None)
+            continue
+        if points is None:
+            points = pair.calib.velodyne_to_cam0(read_velodyne(pair.velodyne_path))
+        vertices, faces = _load_mesh(mesh_path)
+        pred, ref = pair.predictions[pred_row], pair.references[ref_row]
+        rmse, _ = velodyne_surface_rmse(
+            points,
+            ref.location,
+            ref.rotation_y,
+            ref.dimensions,
+            pred.location,
+            pred.rotation_y,
+            vertices,
+            faces,
+            box_margin_m,
+        )
+        values.append(rmse)
+    return values
+
+
+def evaluate_folder(pred_dir: str | Path, gt_root: str | Path, **kwargs) -> dict:
+    """:func:`load_pairs` then :func:`evaluate_pairs`."""
+    return evaluate_pairs(load_pairs(pred_dir, gt_root), **kwargs)
