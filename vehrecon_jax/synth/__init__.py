@@ -1,0 +1,1 @@
+"""Rendered KITTI-like stereo scenes with full ground truth (``vehrecon synth``)."""

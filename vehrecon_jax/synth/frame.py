@@ -1,0 +1,246 @@
+"""One rendered KITTI-like stereo frame: camera, street, vehicles, the two views and the LiDAR.
+
+Camera (defaults = KITTI's): 1242x375, f = 721.5377 px, principal point (609.5593, 172.854),
+baseline 0.5327 m, camera 2 displaced 6 cm from camera 0 as in KITTI's P2. The camera stands
+``h ~ N(1.65, 0.03)`` m above the road, pitched ``N(0, 1 deg)`` and rolled ``N(0, 0.5 deg)``
+relative to it: ``X_C = R X_C0`` with C0 the level camera, so the road plane in C is
+``n = R (0, -1, 0)``, ``n.X + h = 0``, and G is :meth:`GroundFrame.from_plane` of it. Vehicles
+are placed by :mod:`vehrecon_jax.synth.layout` as states ``(t, theta)`` in G; the world frame of
+the renderer is C (the left camera).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from vehrecon_jax.data.kitti import Calibration
+from vehrecon_jax.geometry.camera import StereoRig
+from vehrecon_jax.geometry.ground import GroundFrame, GroundPlane
+from vehrecon_jax.render.rasterizer import Intrinsics
+from vehrecon_jax.render.scene import (
+    PART_BODY,
+    PART_LIGHT,
+    PART_NONE,
+    PART_WHEEL,
+    PART_WINDOW,
+    Material,
+    Mesh,
+    PackedScene,
+    Scene,
+    View,
+    render_view,
+)
+from vehrecon_jax.render.sensor import expose
+from vehrecon_jax.synth.background import MeshBuilder, build_background
+from vehrecon_jax.synth.layout import Placement, Street, place_vehicles, sample_street
+from vehrecon_jax.synth.lidar import simulate_sweep, velo_to_cam_matrix
+from vehrecon_jax.synth.vehicles import VehicleModel
+
+#: Linear-RGB paint colours with the rough frequencies of a European street.
+PAINTS = (
+    ((0.80, 0.80, 0.80), 0.22),  # white
+    ((0.45, 0.46, 0.48), 0.20),  # silver
+    ((0.18, 0.18, 0.19), 0.15),  # dark grey
+    ((0.03, 0.03, 0.035), 0.15),  # black
+    ((0.05, 0.09, 0.25), 0.09),  # blue
+    ((0.45, 0.05, 0.04), 0.08),  # red
+    ((0.20, 0.03, 0.04), 0.04),  # dark red
+    ((0.55, 0.48, 0.35), 0.04),  # beige
+    ((0.06, 0.18, 0.08), 0.03),  # green
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class SynthConfig:
+    width: int = 1242
+    height: int = 375
+    focal: float = 721.5377
+    cx: float = 609.5593
+    cy: float = 172.854
+    baseline: float = 0.5327
+    cam2_offset_x: float = 0.06217  # P2[0,3] / f in KITTI
+    camera_height: float = 1.65
+    camera_height_sigma: float = 0.03
+    pitch_sigma_deg: float = 1.0
+    roll_sigma_deg: float = 0.5
+    min_vehicles: int = 1
+    max_vehicles: int = 8
+    min_distance: float = 4.0
+    max_distance: float = 45.0
+    lidar: bool = True
+
+    def calibration(self) -> Calibration:
+        k = np.array([[self.focal, 0, self.cx], [0, self.focal, self.cy], [0, 0, 1.0]])
+
+        def proj(tx):
+            return k @ np.concatenate([np.eye(3), np.array([[tx], [0.0], [0.0]])], axis=1)
+
+        return Calibration(
+            P2=proj(self.cam2_offset_x),
+            P3=proj(self.cam2_offset_x - self.baseline),
+            P0=proj(0.0),
+            P1=proj(-0.5372),  # camera 1 sits 0.537 m right of camera 0 (KITTI)
+            R0_rect=np.eye(3),
+            Tr_velo_to_cam=velo_to_cam_matrix(),
+            Tr_imu_to_velo=np.array(
+                [[1.0, 0, 0, -0.8087], [0, 1.0, 0, 0.3196], [0, 0, 1.0, -0.7997]]
+            ),
+        )
+
+    @property
+    def intrinsics(self) -> Intrinsics:
+        return Intrinsics(self.focal, self.focal, self.cx, self.cy, self.width, self.height)
+
+
+@dataclasses.dataclass
+class VehicleInstance:
+    """A placed vehicle (instance id k = index + 1)."""
+
+    model: VehicleModel
+    placement: Placement
+    paint: tuple[float, float, float]
+    vertices_c: np.ndarray  # (N, 3) mesh in C
+
+
+@dataclasses.dataclass
+class SynthFrame:
+    left: np.ndarray  # (H, W, 3) uint8
+    right: np.ndarray
+    view_left: View
+    view_right: View
+    calib: Calibration
+    rig: StereoRig
+    plane: GroundPlane
+    ground: GroundFrame
+    street: Street
+    vehicles: list[VehicleInstance]
+    velodyne: np.ndarray | None  # (N, 4) float32
+    packed: PackedScene
+
+
+def sample_paint(rng: np.random.Generator) -> tuple[float, float, float]:
+    weights = np.array([w for _, w in PAINTS])
+    colour = np.array(PAINTS[int(rng.choice(len(PAINTS), p=weights / weights.sum()))][0])
+    return tuple(float(c) for c in np.clip(colour * rng.uniform(0.85, 1.15), 0, 1))
+
+
+def camera_pose(rng: np.random.Generator, config: SynthConfig) -> tuple[GroundPlane, GroundFrame]:
+    height = rng.normal(config.camera_height, config.camera_height_sigma)
+    pitch = np.deg2rad(rng.normal(0.0, config.pitch_sigma_deg))
+    roll = np.deg2rad(rng.normal(0.0, config.roll_sigma_deg))
+    cp, sp, cr, sr = np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
+    rot_x = np.array([[1, 0, 0], [0, cp, -sp], [0, sp, cp]])
+    rot_z = np.array([[cr, -sr, 0], [sr, cr, 0], [0, 0, 1]])
+    normal = rot_z @ rot_x @ np.array([0.0, -1.0, 0.0])
+    plane = GroundPlane(normal, float(height))
+    return plane, GroundFrame.from_plane(plane)
+
+
+def vehicle_vertices_in_camera(ground: GroundFrame, placement: Placement, vertices_v: np.ndarray):
+    """V -> G -> C: ``X_C = R_GC (R_z(theta) X_V + (t, 0)) + o``."""
+    c, s = np.cos(placement.heading), np.sin(placement.heading)
+    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    x_g = vertices_v @ rz.T + np.array([*placement.translation, 0.0])
+    return ground.to_camera(x_g)
+
+
+def make_frame(
+    rng: np.random.Generator, library: list[VehicleModel], config: SynthConfig = SynthConfig()
+) -> SynthFrame:
+    """Samples and renders one frame."""
+    calib = config.calibration()
+    rig = calib.rig
+    plane, ground = camera_pose(rng, config)
+    street = sample_street(rng)
+    builder = MeshBuilder(street)
+    build_background(builder, rng)
+    for mesh in builder.meshes:  # G -> C
+        mesh.local = mesh.vertices
+        mesh.vertices = ground.to_camera(mesh.vertices)
+
+    half_fov = float(np.arctan2(config.width / 2, config.focal))
+    n_vehicles = int(rng.integers(config.min_vehicles, config.max_vehicles + 1))
+    placements = place_vehicles(
+        rng,
+        street,
+        [m.dimensions for m in library],
+        n_vehicles,
+        half_fov,
+        config.min_distance,
+        config.max_distance,
+    )
+    vehicles = []
+    glass = builder.material(Material((0.03, 0.035, 0.04), 0.3, 0.05, 0.6, 60.0, 0.25))
+    tyre = builder.material(Material((0.04, 0.04, 0.04), 0.4, 0.01))
+    for index, placement in enumerate(placements):
+        model = library[placement.model]
+        paint = sample_paint(rng)
+        paint_mat = builder.material(Material(paint, 0.10, 0.06, 0.35, 25.0, 0.1))
+        light_mat = builder.material(
+            Material(
+                (0.75, 0.72, 0.65) if rng.random() < 0.5 else (0.55, 0.08, 0.05),
+                0.1,
+                0.02,
+                0.5,
+                50.0,
+            )
+        )
+        by_part = np.zeros(5, dtype=np.int32)
+        by_part[[PART_NONE, PART_BODY, PART_WINDOW, PART_WHEEL, PART_LIGHT]] = (
+            paint_mat,
+            paint_mat,
+            glass,
+            tyre,
+            light_mat,
+        )
+        vertices_c = vehicle_vertices_in_camera(ground, placement, model.vertices)
+        builder.meshes.append(
+            Mesh(
+                vertices_c,
+                model.faces,
+                by_part[model.part],
+                local=model.vertices,
+                part=model.part,
+                instance=index + 1,
+            )
+        )
+        vehicles.append(VehicleInstance(model, placement, paint, vertices_c))
+
+    sun_el = np.deg2rad(rng.uniform(25, 65))
+    sun_az = rng.uniform(-np.pi, np.pi)
+    sun_g = np.array(
+        [np.cos(sun_el) * np.cos(sun_az), np.cos(sun_el) * np.sin(sun_az), np.sin(sun_el)]
+    )
+    scene = Scene(
+        builder.meshes,
+        builder.materials,
+        sun_direction=tuple(ground.rotation @ sun_g),
+        ambient=float(rng.uniform(0.35, 0.55)),
+    )
+    packed = scene.packed()
+    eye = np.eye(3)
+    view_left = render_view(packed, eye, np.zeros(3), config.intrinsics)
+    view_right = render_view(packed, eye, np.array([-rig.baseline, 0.0, 0.0]), config.intrinsics)
+    exposure = rng.uniform(0.9, 1.2)
+    left = expose(view_left.radiance, rng, exposure, rng.uniform(0.97, 1.03))
+    right = expose(view_right.radiance, rng, exposure, rng.uniform(0.97, 1.03))
+    velodyne = None
+    if config.lidar:
+        # W = C; X_cam0 = X_C - offset
+        velodyne = simulate_sweep(packed, (eye, -np.asarray(rig.offset)), rng)
+    return SynthFrame(
+        left,
+        right,
+        view_left,
+        view_right,
+        calib,
+        rig,
+        plane,
+        ground,
+        street,
+        vehicles,
+        velodyne,
+        packed,
+    )

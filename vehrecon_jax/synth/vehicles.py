@@ -1,0 +1,138 @@
+"""Vehicle meshes for rendering: CAD models in the vehicle frame V, with part labels per face.
+
+Meshes come from the shape package's CAD import (:mod:`vehrecon_jax.shape.cad`: ApolloCar3D JSON
+and Gazebo model folders with OBJ/DAE meshes, canonicalised to V: x forward, y left, z up, origin
+at the bottom centre);
+this module does not parse CAD files itself. :func:`box_vehicle` makes a two-box stand-in used by
+the tests where no CAD folder is available.
+
+Part labels (body, window, wheel, light) are not in the CAD files; :func:`label_parts` assigns
+them from the geometry in V, for the car's appearance (dark glass, dark tyres) and the per-pixel
+part image:
+
+- wheel: the face centroid lies within ``1.1 r`` of an axle (``x = +-0.3 l``, ``z = r`` with
+  ``r = 0.22 h``) in the x-z plane, in the outer 35 cm of the width, or below ``0.06 h``
+  (underbody);
+- window: centroid between ``0.60 h`` and ``0.95 h`` and the face not roof-like
+  (``|n_z| < 0.85``), inside the body outline by 8 cm on the long sides;
+- light: front or rear 15 cm of the length, between ``0.45 h`` and ``0.68 h``, in the outer 45 cm;
+- body: everything else.
+
+These rules are approximate (a pickup's bed or a van's high windows are labelled by the same
+rules); the data card says so.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from vehrecon_jax.render.scene import PART_BODY, PART_LIGHT, PART_WHEEL, PART_WINDOW
+
+#: Fine vehicle type -> KITTI label type.
+KITTI_TYPE = {"van": "Van", "truck": "Truck"}
+
+
+@dataclasses.dataclass(frozen=True)
+class VehicleModel:
+    """A renderable vehicle in V.
+
+    Attributes:
+      name: model name (file stem).
+      fine_type: shape-model type (compact, sedan, suv, estate, sports, truck, van, ...).
+      vertices: (N, 3) in V, metres.
+      faces: (F, 3) int.
+      part: (F,) part label per face.
+      source: file the mesh came from ('' for procedural ones).
+    """
+
+    name: str
+    fine_type: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    part: np.ndarray
+    source: str = ""
+
+    @property
+    def kitti_type(self) -> str:
+        return KITTI_TYPE.get(self.fine_type.lower(), "Car")
+
+    @property
+    def dimensions(self) -> tuple[float, float, float]:
+        """(length, width, height) of the bounding box in V."""
+        extent = self.vertices.max(axis=0) - self.vertices.min(axis=0)
+        return float(extent[0]), float(extent[1]), float(extent[2])
+
+
+def label_parts(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Part label per face from the geometry in V (rules in the module docstring)."""
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    length, width, height = hi - lo
+    centre_x, centre_y = (lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2
+    tri = vertices[faces]
+    c = tri.mean(axis=1)
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    x, y, z = c[:, 0] - centre_x, np.abs(c[:, 1] - centre_y), c[:, 2] - lo[2]
+    radius = 0.22 * height
+    axle = 0.3 * length
+    outer = y > width / 2 - 0.35
+    near_axle = np.minimum(np.hypot(x - axle, z - radius), np.hypot(x + axle, z - radius))
+    wheel = (outer & (near_axle < 1.1 * radius)) | (z < 0.06 * height)
+    window = (z > 0.60 * height) & (z < 0.95 * height) & (np.abs(n[:, 2]) < 0.85)
+    window &= y < width / 2 - 0.08
+    light = (np.abs(x) > length / 2 - 0.15) & (z > 0.45 * height) & (z < 0.68 * height)
+    light &= y > width / 2 - 0.45
+    part = np.full(len(faces), PART_BODY, dtype=np.uint8)
+    part[light] = PART_LIGHT
+    part[window] = PART_WINDOW
+    part[wheel] = PART_WHEEL
+    return part
+
+
+def box_vehicle(
+    length: float = 4.3, width: float = 1.75, height: float = 1.45, name: str = "box"
+) -> VehicleModel:
+    """A two-box stand-in (body plus cabin, each a subdivided box) in V; for tests only."""
+    import trimesh
+
+    body_h = 0.55 * height
+    body = trimesh.creation.box(extents=(length, width, body_h))
+    body.apply_translation((0.0, 0.0, body_h / 2))
+    cabin = trimesh.creation.box(extents=(0.55 * length, 0.92 * width, height - body_h))
+    cabin.apply_translation((-0.05 * length, 0.0, body_h + (height - body_h) / 2))
+    mesh = trimesh.util.concatenate([body, cabin]).subdivide().subdivide()
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    return VehicleModel(name, "sedan", vertices, faces, label_parts(vertices, faces))
+
+
+def load_vehicle_library(folders) -> list[VehicleModel]:
+    """All CAD models under ``folders`` (ApolloCar3D JSON files, Gazebo model folders), loaded by
+    :mod:`vehrecon_jax.shape.cad` (canonicalised to V, bottom-centre origin).
+
+    Raises:
+      InputError: a folder does not exist or holds no loadable model.
+    """
+    from vehrecon_jax.shape.cad import list_cad_models, load_cad_mesh
+
+    models: list[VehicleModel] = []
+    for entry in list_cad_models([Path(f) for f in folders]):
+        mesh = load_cad_mesh(entry)
+        vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        faces = np.asarray(mesh.faces, dtype=np.int64)
+        models.append(
+            VehicleModel(
+                name=entry.model_id,
+                fine_type=entry.type_name,
+                vertices=vertices,
+                faces=faces,
+                part=label_parts(vertices, faces),
+                source=str(entry.path),
+            )
+        )
+    return models
