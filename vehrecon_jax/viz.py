@@ -1,0 +1,201 @@
+"""Pictures people look at: fitted wireframes on the image, a bird's-eye view, a 3D view.
+
+All functions are host-side (NumPy, OpenCV, matplotlib with the Agg backend) and write PNGs
+atomically. The wireframe colours follow the paper's ASM figure: crease edges red, semantic edges
+blue; edges that the visibility table marks hidden from the current viewpoint are drawn thin.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from pathlib import Path
+
+import cv2
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from vehrecon_jax.data.atomic import atomic_write_bytes  # noqa: E402
+from vehrecon_jax.geometry.camera import StereoRig, project  # noqa: E402
+from vehrecon_jax.geometry.ground import GroundFrame, vehicle_to_camera  # noqa: E402
+from vehrecon_jax.geometry.viewpoint import viewpoint_azimuth, viewpoint_elevation  # noqa: E402
+from vehrecon_jax.shape.model import ShapeModel, synthesize  # noqa: E402
+from vehrecon_jax.state import VehicleState  # noqa: E402
+
+CREASE_RGB = (230, 40, 40)
+SEMANTIC_RGB = (40, 90, 240)
+
+
+def model_keypoints_camera(
+    model: ShapeModel, frame: GroundFrame, state: VehicleState
+) -> np.ndarray:
+    """(K, 3) keypoints of ``M(s)`` in C."""
+    keypoints_v = synthesize(model, np.asarray(state.shape, np.float32))
+    return np.asarray(
+        vehicle_to_camera(frame, np.asarray(state.translation), state.heading, keypoints_v)
+    )
+
+
+def visible_edges(model: ShapeModel, state: VehicleState, camera_height: float) -> np.ndarray:
+    """(E,) bool from the model's visibility table at the state's viewpoint."""
+    azimuth = float(viewpoint_azimuth(np.asarray(state.translation), state.heading))
+    elevation = float(viewpoint_elevation(np.asarray(state.translation), camera_height))
+    table = np.asarray(model.visibility_edges)
+    a = int(np.floor(np.degrees(azimuth))) % table.shape[1]
+    e = int(np.argmin(np.abs(np.asarray(model.elevations) - elevation)))
+    return table[e, a]
+
+
+def draw_wireframes(
+    image_rgb: np.ndarray,
+    rig: StereoRig,
+    frame: GroundFrame,
+    model: ShapeModel,
+    states: Sequence[VehicleState],
+    camera_height: float,
+    labels: Sequence[str] | None = None,
+) -> np.ndarray:
+    """Fitted wireframes back-projected onto the left image (the paper's qualitative figures)."""
+    canvas = np.ascontiguousarray(image_rgb.copy())
+    scale = 2  # sub-pixel line positions (cv2 shift bits)
+    edges = np.asarray(model.edges)
+    semantic = np.asarray(model.edge_semantic)
+    for index, state in enumerate(states):
+        points = model_keypoints_camera(model, frame, state)
+        if np.any(points[:, 2] <= 0.1):
+            continue  # behind the camera: nothing sensible to draw
+        uv = np.asarray(project(rig, points)) * (1 << scale)
+        visible = visible_edges(model, state, camera_height)
+        for (i, j), is_semantic, is_visible in zip(edges, semantic, visible, strict=True):
+            colour = SEMANTIC_RGB if is_semantic else CREASE_RGB
+            p, q = tuple(int(v) for v in uv[i]), tuple(int(v) for v in uv[j])
+            cv2.line(canvas, p, q, colour, 2 if is_visible else 1, cv2.LINE_AA, shift=scale)
+        if labels is not None:
+            top = uv[np.argmin(uv[:, 1])] / (1 << scale)
+            cv2.putText(
+                canvas,
+                labels[index],
+                (int(top[0]) - 20, max(12, int(top[1]) - 6)),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.45,
+                (255, 255, 0),
+                1,
+                cv2.LINE_AA,
+            )
+    return canvas
+
+
+def vehicle_footprint(model: ShapeModel, state: VehicleState) -> np.ndarray:
+    """(4, 2) corners in G of the model's minimum enclosing box on the ground (M_B)."""
+    keypoints = np.asarray(synthesize(model, np.asarray(state.shape, np.float32)))
+    (x0, y0), (x1, y1) = keypoints[:, :2].min(0), keypoints[:, :2].max(0)
+    corners = np.array([[x1, y1], [x1, y0], [x0, y0], [x0, y1]])
+    c, s = np.cos(float(state.heading)), np.sin(float(state.heading))
+    return corners @ np.array([[c, s], [-s, c]]) + np.asarray(state.translation)
+
+
+def birds_eye(
+    path: str | Path,
+    points_ground: np.ndarray | None = None,
+    free_space=None,
+    footprints: Sequence[np.ndarray] = (),
+    reference_footprints: Sequence[np.ndarray] = (),
+    title: str = "",
+    extent: tuple[float, float, float, float] | None = None,
+) -> None:
+    """Bird's-eye view in G: free-space grid (grey = unknown), points, fitted and reference boxes.
+
+    ``free_space`` is any object with ``rho``, ``known``, ``origin`` and ``cell_size`` (the
+    stereo stage's free-space grid). x_G (forward) is drawn upwards, y_G (left) to the left.
+    """
+    fig, ax = plt.subplots(figsize=(6, 8), dpi=110)
+    if free_space is not None:
+        rho = np.asarray(free_space.rho, dtype=np.float64)
+        known = np.asarray(free_space.known, dtype=bool)
+        shown = np.where(known, rho, np.nan)
+        ox, oy = (float(v) for v in np.asarray(free_space.origin))
+        cell = float(np.asarray(free_space.cell_size))
+        nx, ny = rho.shape
+        cmap = plt.get_cmap("RdYlGn").with_extremes(bad=(0.75, 0.75, 0.75))
+        # plot axes: horizontal = -y_G, vertical = x_G
+        ax.imshow(
+            shown,
+            origin="lower",
+            cmap=cmap,
+            vmin=0,
+            vmax=1,
+            interpolation="nearest",
+            extent=(-(oy), -(oy + ny * cell), ox, ox + nx * cell),
+            aspect="equal",
+        )
+    if points_ground is not None and len(points_ground):
+        pts = np.asarray(points_ground)
+        step = max(1, len(pts) // 20000)
+        ax.scatter(-pts[::step, 1], pts[::step, 0], s=0.3, c="k", alpha=0.4, linewidths=0)
+    for corners in reference_footprints:
+        closed = np.vstack([corners, corners[:1]])
+        ax.plot(-closed[:, 1], closed[:, 0], "--", color="tab:blue", lw=1.2)
+    for corners in footprints:
+        closed = np.vstack([corners, corners[:1]])
+        ax.plot(-closed[:, 1], closed[:, 0], "-", color="tab:red", lw=1.5)
+        ax.plot(-corners[:2, 1].mean(), corners[:2, 0].mean(), "o", color="tab:red", ms=3)  # front
+    ax.plot(0, 0, "^", color="k", ms=8)
+    if extent is not None:
+        ax.set_xlim(extent[0], extent[1])
+        ax.set_ylim(extent[2], extent[3])
+    ax.set_xlabel("-y_G (right) [m]")
+    ax.set_ylabel("x_G (forward) [m]")
+    ax.set_title(title or "free space: green, occupied: red, unknown: grey")
+    save_figure(fig, path)
+
+
+def view_3d(
+    path: str | Path,
+    points_camera: np.ndarray | None,
+    meshes: Sequence[tuple[np.ndarray, np.ndarray]] = (),
+    title: str = "",
+) -> None:
+    """3D view of points and fitted meshes (vertices in C, faces) with matplotlib."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    fig = plt.figure(figsize=(8, 6), dpi=110)
+    ax = fig.add_subplot(projection="3d")
+    # show C with z forward and y down as a right-handed (x, z, -y) scene
+    if points_camera is not None and len(points_camera):
+        pts = np.asarray(points_camera)
+        step = max(1, len(pts) // 15000)
+        ax.scatter(
+            pts[::step, 0],
+            pts[::step, 2],
+            -pts[::step, 1],
+            s=0.2,
+            c=-pts[::step, 1],
+            cmap="viridis",
+        )
+    for vertices, faces in meshes:
+        v = np.asarray(vertices)[:, [0, 2, 1]] * np.array([1, 1, -1])
+        ax.add_collection3d(
+            Poly3DCollection(
+                v[np.asarray(faces)],
+                alpha=0.35,
+                facecolor="tab:red",
+                edgecolor="darkred",
+                linewidths=0.2,
+            )
+        )
+    ax.set_xlabel("x_C [m]")
+    ax.set_ylabel("z_C [m]")
+    ax.set_zlabel("up [m]")
+    ax.set_title(title)
+    save_figure(fig, path)
+
+
+def save_figure(fig, path: str | Path) -> None:
+    buffer = io.BytesIO()
+    fig.tight_layout()
+    fig.savefig(buffer, format="png")
+    plt.close(fig)
+    atomic_write_bytes(path, buffer.getvalue())
