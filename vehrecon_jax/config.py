@@ -111,11 +111,20 @@ class ShapeConfig:
         _positive("n_components", self.n_components)
 
 
+#: Energy term names accepted by ``EnergyConfig.terms`` (see vehrecon_jax/energy/total.py).
+ENERGY_TERMS = ("3d", "keypoint", "wireframe", "position", "orientation", "shape", "shape_mean")
+
+
 @dataclasses.dataclass(frozen=True)
 class EnergyConfig:
-    """Which terms are on and their relative weights (paper default: all 1)."""
+    """Which terms are on and their relative weights (paper default: all 1).
+
+    ``variant`` selects the terms of the paper's ablation (energy/total.py); a non-empty
+    ``terms`` list overrides it with any subset of ENERGY_TERMS.
+    """
 
     variant: str = "full"
+    terms: tuple[str, ...] = ()
     w_3d: float = 1.0
     w_keypoint: float = 1.0
     w_wireframe: float = 1.0
@@ -127,6 +136,15 @@ class EnergyConfig:
 
     def __post_init__(self):
         _choice("variant", self.variant, VARIANTS)
+        object.__setattr__(self, "terms", tuple(self.terms))  # TOML gives a list; keep hashable
+        for term in self.terms:
+            _choice("terms[]", term, ENERGY_TERMS)
+        if len(set(self.terms)) != len(self.terms):
+            raise ValueError(f"terms must not repeat, got {list(self.terms)}")
+        for name in ("w_3d", "w_keypoint", "w_wireframe", "w_position", "w_orientation",
+                     "w_shape"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be non-negative, got {getattr(self, name)!r}")
         _positive("sigma_model_m", self.sigma_model_m)
         _positive("heatmap_size", self.heatmap_size)
 

@@ -1,0 +1,97 @@
+"""Wireframe likelihood (paper, "Wireframe likelihood"; DESIGN.md for the closed form).
+
+``E_W = (1/2) sum_{i in {l, r}} sum_{w in sides} log(1 - BC(I_i^w, H_i^w))``
+
+``I_i^w`` is the blurred image of the visible projected wireframe edges of side ``w``, sampled at
+the centres of the heatmap's pixels. Blurring a thin line with a Gaussian of standard deviation
+``s`` is, up to a constant factor that the normalisation of BC removes, ``exp(-d^2 / 2 s^2)``
+with ``d`` the distance to the line; for several edges we take the nearest edge,
+``I(p) = exp(-min_e d(p, e)^2 / 2 s_e^2)``, which is jittable and differentiable.
+``s_e = f sigma_M / Z_e`` is the projection of the ASM's generalisation error
+``sigma_M = cfg.sigma_model_m`` (10 cm) at the depth ``Z_e`` of the edge's midpoint: more blur
+for vehicles close to the camera.
+
+``BC(I, H) = sum_p sqrt(I_p H_p) / sqrt(sum_p I_p sum_p H_p)`` is the Bhattacharyya coefficient
+of the two maps normalised to sum 1; by Cauchy-Schwarz it lies in [0, 1] and is 1 exactly when
+the maps are proportional. It is computed from ``sqrt(I) = exp(-d^2 / 4 s^2)`` and ``sqrt(H)``
+(a constant), so no square root of the state-dependent map is differentiated. A side without
+visible edges, or a heatmap of zeros, gives BC = 0 and contributes ``log 1 = 0``. BC is clipped
+to ``1 - 1e-6``.
+
+Edges are visible when the look-up table says so and both ends are in front of the camera.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from vehrecon_jax.energy.heatmap import heatmap_pixel_centres
+from vehrecon_jax.energy.observation import Observation
+from vehrecon_jax.energy.visibility import MIN_DEPTH_M, visible_edges
+from vehrecon_jax.geometry.camera import project, project_right
+from vehrecon_jax.geometry.ground import vehicle_to_camera
+from vehrecon_jax.shape.model import ShapeModel, synthesize
+from vehrecon_jax.state import VehicleState
+
+#: BC is clipped to [0, 1 - BC_EPSILON] before log(1 - BC).
+BC_EPSILON = 1e-6
+#: Stand-in for "no edge": exp(-HIDDEN / 2) underflows to 0.
+_HIDDEN = 1e30
+
+
+def bhattacharyya_coefficient(sqrt_a: jnp.ndarray, sqrt_b: jnp.ndarray) -> jnp.ndarray:
+    """BC of two non-negative maps given their square roots; 0 when either map is all zeros."""
+    numerator = jnp.sum(sqrt_a * sqrt_b)
+    norm_sq = jnp.sum(sqrt_a**2) * jnp.sum(sqrt_b**2)
+    safe = jnp.where(norm_sq > 0, norm_sq, 1.0)
+    return jnp.where(norm_sq > 0, numerator / jnp.sqrt(safe), 0.0)
+
+
+def segment_distance_sq_2d(points: jnp.ndarray, starts: jnp.ndarray, ends: jnp.ndarray):
+    """Squared distances (N, E) of 2D points (N, 2) to segments ``starts``-``ends`` (E, 2)."""
+    direction = ends - starts  # (E, 2)
+    length_sq = jnp.sum(direction**2, axis=-1)
+    inv_length_sq = jnp.where(length_sq > 0, 1.0 / jnp.where(length_sq > 0, length_sq, 1.0), 0.0)
+    dx = points[:, None, 0] - starts[None, :, 0]
+    dy = points[:, None, 1] - starts[None, :, 1]
+    t = jnp.clip((dx * direction[:, 0] + dy * direction[:, 1]) * inv_length_sq, 0.0, 1.0)
+    rx, ry = dx - t * direction[:, 0], dy - t * direction[:, 1]
+    return rx * rx + ry * ry
+
+
+def blurred_wireframe_sqrt(pixels, edge_uv, blur_px, edge_in_side):
+    """``sqrt(I^w)`` (4, N) at pixel centres (N, 2) for the four sides.
+
+    Args:
+      edge_uv: (E, 2, 2) projected edge ends.
+      blur_px: (E,) blur ``s_e`` in pixels.
+      edge_in_side: (E, 4) bool, edge visible and member of side w.
+    """
+    scaled = segment_distance_sq_2d(pixels, edge_uv[:, 0], edge_uv[:, 1]) / (2.0 * blur_px**2)
+    nearest = jnp.min(jnp.where(edge_in_side.T[:, None, :], scaled[None], _HIDDEN), axis=-1)
+    return jnp.exp(-0.5 * nearest)
+
+
+def wireframe_bhattacharyya(state: VehicleState, obs: Observation, model: ShapeModel, cfg):
+    """``E_W`` for one state (a scalar <= 0)."""
+    keypoints_v = synthesize(model, state.shape)
+    keypoints_c = vehicle_to_camera(obs.ground, state.translation, state.heading, keypoints_v)
+    ends_c = keypoints_c[model.edges]  # (E, 2, 3)
+    in_front = jnp.all(ends_c[..., 2] > MIN_DEPTH_M, axis=-1)
+    visible = visible_edges(state, obs, model) & in_front
+    edge_in_side = visible[:, None] & model.edge_sides  # (E, 4)
+    mid_depth = jnp.maximum(jnp.mean(ends_c[..., 2], axis=-1), MIN_DEPTH_M)
+    blur_px = obs.rig.fx * cfg.sigma_model_m / mid_depth
+    edge_uv = jnp.stack([project(obs.rig, ends_c), project_right(obs.rig, ends_c)])  # (2,E,2,2)
+
+    heatmap_shape = obs.wireframe_heatmaps.shape[-2:]
+    sqrt_heatmaps = jnp.sqrt(obs.wireframe_heatmaps).reshape(2, 4, -1)
+
+    def image_term(box, uv, sqrt_h):
+        pixels = heatmap_pixel_centres(box, heatmap_shape).reshape(-1, 2)
+        sqrt_i = blurred_wireframe_sqrt(pixels, uv, blur_px, edge_in_side)
+        bc = jax.vmap(bhattacharyya_coefficient)(sqrt_i, sqrt_h)  # (4,)
+        return jnp.sum(jnp.log1p(-jnp.clip(bc, 0.0, 1.0 - BC_EPSILON)))
+
+    return 0.5 * jnp.sum(jax.vmap(image_term)(obs.heatmap_boxes, edge_uv, sqrt_heatmaps))
