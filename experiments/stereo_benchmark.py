@@ -158,7 +158,7 @@ def disparity_figure(maps: dict, truth, path: Path, vmax: float) -> None:
         ax.set_title(f"{name} (white: invalid)", fontsize=9)
         ax.axis("off")
     fig.subplots_adjust(left=0.01, right=0.99, top=0.97, bottom=0.01, hspace=0.25)
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=70)
     plt.close(fig)
 
 
@@ -246,7 +246,8 @@ def main() -> None:
     angle, height = plane_difference(d_layout.ground.plane, lidar_plane)
     d_detections = detect_vehicles(d_layout, calib.rig)
     write_image(
-        args.out / "detections_stereo_rcnn_demo.png", detections_overlay(d_left, d_detections)
+        args.out / "detections_stereo_rcnn_demo.png",
+        half_size(detections_overlay(d_left, d_detections)),
     )
     free_space_figure(
         d_layout,

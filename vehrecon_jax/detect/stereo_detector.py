@@ -8,8 +8,10 @@ detector stands in for it (an external Mask R-CNN's output can still be read, se
    above the road lies in ``[min_object_height_m, max_object_height_m]`` -- above the wheels'
    contact region, below roofs of vans -- and nearer than ``max_depth_m``.
 2. Bird's-eye occupancy: the points' G coordinates in cells of ``bev_cell_m``; a cell with at
-   least ``min_cell_points`` points is occupied. A 3x3 closing bridges the gaps of sparse far
-   surfaces; 8-connected components (``scipy.ndimage.label``) are the clusters.
+   least ``min_cell_points`` points is occupied. Components (``scipy.ndimage.label``) are found
+   on the occupancy dilated by one cell, which bridges the one-cell gaps that pixel sampling
+   leaves in surfaces seen at grazing angles (a closing would erode such one-cell-wide lines
+   away); each point takes the component of its own, undilated cell.
 3. Splitting: vehicles parked in a row along a curb touch in the bird's-eye view once stereo
    noise smears their ends. A cluster longer than ``split_length_m`` is cut where the profile of
    its points along its main axis (0.2 m bins, 3-bin smoothing) has its deepest minimum, provided
@@ -23,10 +25,11 @@ detector stands in for it (an external Mask R-CNN's output can still be read, se
    height band, trunks are thin).
    Finally the box must have a vehicle's size at the cluster's median depth Z: width
    ``(x2 - x1) Z / f_x >= min_box_width_m`` (thin poles and signs, smeared in depth, fail here).
-5. Mask and box: the cluster's pixels, closed and hole-filled in the image (stereo leaves holes in
-   windows and the textureless paint); the box is the mask's extent, its bottom lowered to the
-   image row where the cluster's footprint touches the road (the wheels' lowest 30 cm are below
-   the height band of step 1).
+5. Mask and box: the pixels of every OBJECT point (any height up to the scene's
+   ``object_max_height_m``) whose bird's-eye cell is one of the cluster's cells -- this brings
+   back the wheels and lower body below the height band of step 1 -- closed and hole-filled in
+   the image (stereo leaves holes in windows and textureless paint); the box is the mask's
+   extent, its bottom lowered to the image row where the cluster's footprint meets the road.
 
 The score is ``1 - exp(-n / (4 min_cluster_points))`` of the cluster's point count ``n``: a
 heuristic that ranks well-observed (near, large) vehicles first, not a calibrated probability.
@@ -111,11 +114,21 @@ def detect_vehicles(
     counts = np.zeros(shape, dtype=np.int32)
     np.add.at(counts, (cell[:, 0], cell[:, 1]), 1)
     occupied = counts >= config.min_cell_points
-    closed = ndimage.binary_closing(occupied, structure=np.ones((3, 3), dtype=bool)) | occupied
-    components, n_components = ndimage.label(closed, structure=np.ones((3, 3), dtype=bool))
+    bridged = ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool))
+    components, n_components = ndimage.label(bridged, structure=np.ones((3, 3), dtype=bool))
     point_component = components[cell[:, 0], cell[:, 1]]
     point_component[~occupied[cell[:, 0], cell[:, 1]]] = 0  # points of sparse cells: noise
     image_shape = cloud.image_shape
+    # every object point (all heights) in the same bird's-eye grid, for the masks of step 5
+    all_objects = np.flatnonzero(
+        (ground.labels == OBJECT) & (cloud.points[:, 2] <= config.max_depth_m)
+    )
+    all_cell = np.floor(
+        (frame.to_ground(cloud.points[all_objects].astype(np.float64))[:, :2] - origin)
+        / config.bev_cell_m
+    ).astype(np.int64)
+    in_grid = np.all((all_cell >= 0) & (all_cell < np.array(shape)), axis=1)
+    all_objects, all_cell = all_objects[in_grid], all_cell[in_grid]
     clusters = []
     for label in range(1, n_components + 1):
         members = np.flatnonzero(point_component == label)
@@ -133,14 +146,21 @@ def detect_vehicles(
             continue
         if not config.min_top_m <= top <= config.max_top_m:
             continue
-        detection = _detection_of_cluster(cloud, frame, rig, indices[members], image_shape, config)
+        footprint = np.zeros(shape, dtype=bool)
+        footprint[cell[members, 0], cell[members, 1]] = True
+        mask_points = all_objects[footprint[all_cell[:, 0], all_cell[:, 1]]]
+        detection = _detection_of_cluster(
+            cloud, frame, rig, indices[members], mask_points, image_shape, config
+        )
         if detection is not None:
             detections.append(detection)
     return sorted(detections, key=lambda det: -det.score)
 
 
-def _detection_of_cluster(cloud, frame, rig, members, image_shape, config) -> Detection | None:
-    pixels = cloud.pixels[members]
+def _detection_of_cluster(
+    cloud, frame, rig, members, mask_points, image_shape, config
+) -> Detection | None:
+    pixels = cloud.pixels[np.union1d(members, mask_points)]
     mask = np.zeros(image_shape, dtype=np.uint8)
     mask[pixels[:, 1], pixels[:, 0]] = 1
     # close gaps of the stereo holes, in proportion to the vehicle's size in the image

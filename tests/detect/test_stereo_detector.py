@@ -1,0 +1,76 @@
+from __future__ import annotations
+
+import pytest
+
+from tests.stereo.synthetic_scene import CAMERA_HEIGHT, RIG, Box, car, render
+from vehrecon_jax.detect.detection import box_iou, mask_box
+from vehrecon_jax.detect.stereo_detector import detect_vehicles
+from vehrecon_jax.stereo.scene_layout import scene_layout_from_disparity
+
+CARS = [
+    car(2.5, 11.0),  # seen from behind, to the right
+    Box((-5.1, -0.9), (CAMERA_HEIGHT - 1.45, CAMERA_HEIGHT), (19.1, 20.9)),  # crossing
+]
+POLE = Box((1.0, 1.15), (CAMERA_HEIGHT - 3.5, CAMERA_HEIGHT), (16.0, 16.15))
+WALL = Box((-12.0, 12.0), (CAMERA_HEIGHT - 2.2, CAMERA_HEIGHT), (32.0, 32.4))
+HEDGE = Box((4.5, 5.5), (CAMERA_HEIGHT - 1.6, CAMERA_HEIGHT), (6.0, 24.0))  # long, car-high
+
+
+def test_finds_exactly_the_cars_of_a_synthetic_street():
+    scene = render([*CARS, POLE, WALL, HEDGE])
+    layout = scene_layout_from_disparity(scene.disparity, RIG)
+    detections = detect_vehicles(layout, RIG)
+    assert len(detections) == 2
+    for k in range(2):
+        truth = tuple(float(v) for v in mask_box(scene.instance == k))
+        best = max(detections, key=lambda d: box_iou(d.box, truth))
+        assert box_iou(best.box, truth) > 0.8
+        mask_iou = (best.mask & (scene.instance == k)).sum() / (
+            best.mask | (scene.instance == k)
+        ).sum()
+        assert mask_iou > 0.8
+    assert all(0 < d.score <= 1 for d in detections)
+
+
+def test_two_cars_parked_nose_to_tail_are_split():
+    """Two cars 0.6 m apart in a row along the curb form one bird's-eye cluster first."""
+    scene = render([car(2.5, 9.0), car(2.5, 13.8)])
+    detections = detect_vehicles(scene_layout_from_disparity(scene.disparity, RIG), RIG)
+    assert len(detections) == 2
+
+
+def test_empty_street_has_no_detections():
+    scene = render([POLE])
+    assert detect_vehicles(scene_layout_from_disparity(scene.disparity, RIG), RIG) == []
+
+
+@pytest.mark.shared
+@pytest.mark.slow
+def test_real_frames(kitti_data):
+    """000046: the crossing car at IoU >= 0.7 with ref_detection; stereo_rcnn_demo: >= 5 of its
+    parked cars (each detection checked against boxes read off the image by hand)."""
+    from vehrecon_jax.data.kitti import read_calib, read_labels, read_stereo_pair
+    from vehrecon_jax.stereo.scene_layout import scene_layout
+
+    root = kitti_data / "stereo2015_000046"
+    left, right = read_stereo_pair(root / "image_2/000046_10.png", root / "image_3/000046_10.png")
+    rig = read_calib(root / "calib/000046_10.txt").rig
+    detections = detect_vehicles(scene_layout(left, right, rig), rig)
+    reference = read_labels(root / "ref_detection/000046_10.txt")[0].bbox
+    assert max(box_iou(d.box, reference) for d in detections) >= 0.7
+
+    demo = kitti_data / "stereo_rcnn_demo"
+    left, right = read_stereo_pair(demo / "image_2/000000.png", demo / "image_3/000000.png")
+    rig = read_calib(demo / "calib/000000.txt").rig
+    detections = detect_vehicles(scene_layout(left, right, rig), rig)
+    # visible extents of the parked cars (x1, y1, x2, y2), read off image_2 by eye
+    parked = [
+        (826, 185, 1241, 374),  # blue estate, right, truncated
+        (735, 185, 905, 308),  # dark hatchback
+        (685, 180, 770, 255),  # red car
+        (647, 178, 690, 212),  # teal car
+        (670, 178, 720, 225),  # dark car behind the red one
+        (470, 181, 541, 235),  # dark car, left side of the road
+    ]
+    found = {k for k, box in enumerate(parked) for d in detections if box_iou(d.box, box) >= 0.5}
+    assert len(found) >= 5
