@@ -5,6 +5,7 @@ import pytest
 
 from tests.stereo.synthetic_scene import RIG, car, render
 from vehrecon_jax.errors import InputError
+from vehrecon_jax.geometry.camera import triangulate
 from vehrecon_jax.stereo.pointcloud import point_cloud_from_disparity
 
 
@@ -19,6 +20,15 @@ def test_points_lie_on_the_rendered_surfaces():
     # index map and pixels agree
     u, v = cloud.pixels[:, 0], cloud.pixels[:, 1]
     np.testing.assert_array_equal(cloud.index_map[v, u], np.arange(len(cloud)))
+
+
+def test_agrees_with_geometry_camera_triangulate():
+    rng = np.random.default_rng(0)
+    disparity = rng.uniform(2, 60, size=(7, 9)).astype(np.float32)
+    cloud = point_cloud_from_disparity(disparity, RIG)
+    u, v = cloud.pixels[:, 0].astype(float), cloud.pixels[:, 1].astype(float)
+    expected = np.asarray(triangulate(RIG, u, v, cloud.disparity.astype(float)))
+    np.testing.assert_allclose(cloud.points, expected, rtol=1e-5)
 
 
 def test_depth_sigma_is_z_squared_over_fb():

@@ -43,7 +43,7 @@ from scipy import ndimage
 
 from vehrecon_jax.config import DetectConfig
 from vehrecon_jax.detect.detection import Detection, mask_box
-from vehrecon_jax.geometry.camera import StereoRig, project
+from vehrecon_jax.geometry.camera import StereoRig
 from vehrecon_jax.stereo.ground_plane import OBJECT
 
 DEFAULT_DETECT = DetectConfig()  # frozen, so a shared default is safe
@@ -175,7 +175,9 @@ def _detection_of_cluster(
     # foot of the cluster on the road: project the points' ground feet, take a robust lowest row
     points_g = frame.to_ground(cloud.points[members].astype(np.float64))
     points_g[:, 2] = 0.0
-    feet_v = np.asarray(project(rig, frame.to_camera(points_g)))[:, 1]
+    feet_c = frame.to_camera(points_g)
+    # v = f_y Y / Z + c_y (geometry.camera.project, in NumPy: no jit compile per cluster size)
+    feet_v = rig.fy * feet_c[:, 1] / np.maximum(feet_c[:, 2], 1e-6) + rig.cy
     bottom = min(float(np.percentile(feet_v, 98)), image_shape[0] - 1.0)
     x1, y1, x2, y2 = box
     box = (x1, y1, x2, max(y2, bottom))

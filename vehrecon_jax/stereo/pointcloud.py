@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 from vehrecon_jax.errors import InputError
-from vehrecon_jax.geometry.camera import StereoRig, depth_sigma, triangulate
+from vehrecon_jax.geometry.camera import StereoRig, depth_sigma
 
 
 class PointCloud(NamedTuple):
@@ -94,11 +94,12 @@ def point_cloud_from_disparity(
         )
     v, u = np.nonzero(valid)
     d = disparity[v, u]
-    points = np.asarray(
-        triangulate(rig, u.astype(np.float64), v.astype(np.float64), d.astype(np.float64)),
-        dtype=np.float32,
-    )
-    sigma = np.asarray(depth_sigma(rig, points[:, 2].astype(np.float64), sigma_disparity_px))
+    # geometry.camera.triangulate's formulas in NumPy (it returns jax arrays, whose dispatch and
+    # per-shape compilation cost more than the arithmetic here); tests check they agree.
+    z = rig.fx * rig.baseline / d.astype(np.float64)
+    points = np.stack([(u - rig.cx) * z / rig.fx, (v - rig.cy) * z / rig.fy, z], axis=1)
+    points = points.astype(np.float32)
+    sigma = np.asarray(depth_sigma(rig, z, sigma_disparity_px))
     index_map = np.full(disparity.shape, -1, dtype=np.int32)
     index_map[v, u] = np.arange(n_valid, dtype=np.int32)
     return PointCloud(
