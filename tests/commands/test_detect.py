@@ -1,0 +1,43 @@
+from __future__ import annotations
+
+import pytest
+
+from vehrecon_jax.cli import main
+from vehrecon_jax.data.kitti import read_labels
+from vehrecon_jax.detect.detection import box_iou
+from vehrecon_jax.detect.detections_file import read_detections
+
+
+@pytest.mark.shared
+def test_detect_sources_on_000046(kitti_data, tmp_path, capsys):
+    root = kitti_data / "stereo2015_000046"
+    base = [
+        "detect",
+        "--left",
+        str(root / "image_2/000046_10.png"),
+        "--right",
+        str(root / "image_3/000046_10.png"),
+        "--calib",
+        str(root / "calib/000046_10.txt"),
+    ]
+    reference = read_labels(root / "ref_detection/000046_10.txt")[0].bbox
+    stereo = tmp_path / "stereo.json"
+    assert main([*base, "--out", str(stereo), "--overlay", str(tmp_path / "o.png")]) == 0
+    detections = read_detections(stereo, (375, 1242))
+    assert max(box_iou(d.box, reference) for d in detections) >= 0.7
+    assert (tmp_path / "o.png").is_file()
+
+    labels = tmp_path / "labels.json"
+    label_file = str(root / "ref_detection/000046_10.txt")
+    argv = [*base, "--out", str(labels), "--source", "labels", "--labels", label_file]
+    assert main([*argv, "--mask-format", "png"]) == 0
+    (from_labels,) = read_detections(labels)
+    assert from_labels.box == pytest.approx(reference, abs=0.01) and from_labels.mask.any()
+
+    again = tmp_path / "again.json"
+    assert main([*base, "--out", str(again), "--source", str(labels)]) == 0
+    (reread,) = read_detections(again)
+    assert (reread.mask == from_labels.mask).all()
+
+    assert main([*base, "--out", str(tmp_path / "x.json"), "--source", "labels"]) == 2
+    assert "--labels" in capsys.readouterr().err
