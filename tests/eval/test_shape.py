@@ -106,12 +106,12 @@ def test_velodyne_rmse_known_distance():
     vertices, faces = inner_box_mesh()
     rmse, n = velodyne_surface_rmse(points, location, ry, (H, W, L), location, ry, vertices, faces)
     assert n == len(vehicle_v)
-    assert rmse == pytest.approx(0.099, abs=1e-9)
+    assert rmse == pytest.approx(0.099, abs=1e-6)
     # a flipped estimate of a symmetric shape gives the same error
     rmse_flipped, _ = velodyne_surface_rmse(
         points, location, ry, (H, W, L), location, ry + math.pi, vertices, faces
     )
-    assert rmse_flipped == pytest.approx(0.099, abs=1e-9)
+    assert rmse_flipped == pytest.approx(0.099, abs=1e-6)
 
 
 def test_velodyne_rmse_follows_the_estimated_pose():
@@ -124,7 +124,7 @@ def test_velodyne_rmse_follows_the_estimated_pose():
     vertices, faces = inner_box_mesh()
     moved = location + np.array([0.0, -0.05, 0.0])  # camera y is down
     rmse, n = velodyne_surface_rmse(points, location, ry, (H, W, L), moved, ry, vertices, faces)
-    assert n == 6 and rmse == pytest.approx(0.049, abs=1e-9)
+    assert n == 6 and rmse == pytest.approx(0.049, abs=1e-6)
 
 
 def test_velodyne_rmse_without_points():
@@ -138,7 +138,7 @@ def test_velodyne_rmse_without_points():
 def test_surface_distance_is_exact_at_edges_and_corners():
     vertices, faces = inner_box_mesh(shrink=0.0)
     corner = np.array([[L / 2 + 0.3, W / 2 + 0.4, H]])  # beyond a vertical edge, roof height
-    assert surface_distances(corner, vertices, faces)[0] == pytest.approx(0.5)
+    assert surface_distances(corner, vertices, faces)[0] == pytest.approx(0.5, abs=1e-6)
 
 
 def test_rmse_summary():
@@ -163,3 +163,20 @@ def test_keypoint_rms_with_missing_references():
     d = keypoint_rms(pred, ref, visible=[[True, False], [False, False]])
     assert d[0] == pytest.approx(5.0) and np.isnan(d[1])
     assert keypoint_rmse(d) == pytest.approx(5.0)
+
+
+def test_surface_distances_agree_with_trimesh():
+    """The package's distance against trimesh's closest points, on a bumpy closed mesh: equal
+    but for near-ties of the nearest-face ranking (triangle._pack: relative resolution 2**-14
+    of the squared distance for 320 faces, so at most ~3e-5 relative on the distance).
+    """
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+    rng = np.random.default_rng(3)
+    vertices = mesh.vertices * rng.uniform(0.8, 1.2, (len(mesh.vertices), 1))
+    points = rng.normal(0.0, 1.0, (500, 3)) * rng.uniform(0.1, 2.0, (500, 1))
+    ours = surface_distances(points, vertices, mesh.faces)
+    _, reference, _ = trimesh.proximity.closest_point(
+        trimesh.Trimesh(vertices, mesh.faces, process=False), points
+    )
+    np.testing.assert_allclose(ours, reference, rtol=4e-5, atol=2e-6)
+    assert np.median(np.abs(ours - reference)) < 1e-6

@@ -7,8 +7,12 @@ Velodyne RMSE
     The laser points are moved into the frame of the reference box; those inside it (optionally
     enlarged by a margin on every side) belong to the vehicle. Each point's distance to the
     surface of the fitted mesh, placed at the *estimated* pose, is exact (closest point on a
-    triangle, :func:`trimesh.proximity.closest_point`); the vehicle's error is
-    ``sqrt(mean(d^2))``. The paper reports the median and the mean over vehicles.
+    triangle, :func:`vehrecon_jax.geometry.triangle.point_mesh_distance_sq`, the distance the 3D
+    likelihood uses, in float32 on vehicle-frame coordinates; faces whose squared distances
+    agree to the ranking resolution ``2**(bits - 23)`` of its nearest-face search may be taken
+    for one another, so a distance can exceed the minimum by a relative 2e-5 for meshes of a
+    few hundred faces, i.e. micrometres); the vehicle's error is ``sqrt(mean(d^2))``. The paper reports the median and the mean over
+    vehicles.
 
 Keypoint RMSE
     ``d_rms = sqrt(mean_k |p_k - q_k|^2)`` over corresponding keypoints in the vehicle frame, and
@@ -22,10 +26,16 @@ frame V (x forward, y left, z up) of the rest of the package.
 
 from __future__ import annotations
 
+import jax
+import jax.numpy as jnp
 import numpy as np
-import trimesh
 
 from vehrecon_jax.eval.robust import median
+from vehrecon_jax.geometry.triangle import point_mesh_distance_sq
+
+#: Point counts are padded to the next power of two (at least this), so that the jitted
+#: distance compiles once per bucket and face count rather than once per vehicle.
+MIN_POINT_BUCKET = 256
 
 
 def box_axes(rotation_y: float) -> np.ndarray:
@@ -74,14 +84,23 @@ def dimension_errors(pred_dimensions_hwl, ref_dimensions_hwl) -> dict:
     return {"length_m": float(error[2]), "width_m": float(error[1]), "height_m": float(error[0])}
 
 
+_squared_distances = jax.jit(point_mesh_distance_sq)
+
+
 def surface_distances(points, vertices, faces) -> np.ndarray:
     """Exact distances (N,) of points to the surface of a triangle mesh (same frame)."""
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    if len(points) == 0:
+    n = len(points)
+    if n == 0:
         return np.zeros(0)
-    mesh = trimesh.Trimesh(np.asarray(vertices, dtype=np.float64), np.asarray(faces), process=False)
-    _, distance, _ = trimesh.proximity.closest_point(mesh, points)
-    return np.asarray(distance, dtype=np.float64)
+    triangles = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
+    if triangles.ndim != 3 or triangles.shape[1:] != (3, 3) or len(triangles) == 0:
+        raise ValueError(f"faces must index triangles of vertices, got {triangles.shape}")
+    bucket = max(MIN_POINT_BUCKET, 1 << (n - 1).bit_length())
+    padded = np.zeros((bucket, 3), dtype=np.float32)
+    padded[:n] = points
+    distance_sq = _squared_distances(jnp.asarray(padded), jnp.asarray(triangles, jnp.float32))
+    return np.sqrt(np.asarray(distance_sq, dtype=np.float64)[:n])
 
 
 def velodyne_surface_rmse(
