@@ -1,0 +1,103 @@
+"""End-to-end ground truth of rendered frames (box stand-ins; no shared data needed): the KITTI
+format check, boxes = mask bounding boxes, and the ray-cast silhouette of every unoccluded
+vehicle against its instance mask."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vehrecon_jax.data.kitti import KittiDataset
+from vehrecon_jax.synth.check import check_dataset
+from vehrecon_jax.synth.frame import SynthConfig, make_frame
+from vehrecon_jax.synth.labels import frame_labels
+from vehrecon_jax.synth.vehicles import box_vehicle
+from vehrecon_jax.synth.writer import make_folders, write_frame
+
+LIBRARY = [
+    box_vehicle(4.3, 1.75, 1.45, "box-sedan"),
+    box_vehicle(3.7, 1.65, 1.50, "box-compact"),
+    box_vehicle(4.9, 1.9, 1.9, "box-suv"),
+]
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    root = tmp_path_factory.mktemp("synth")
+    training = make_folders(root)
+    config = SynthConfig(min_vehicles=4, max_vehicles=6)
+    frames = []
+    for index in range(3):
+        frame = make_frame(np.random.default_rng([3, index]), LIBRARY, config)
+        labels, records = frame_labels(frame, config.intrinsics)
+        write_frame(training, f"{index:06d}", frame, labels, records, config.intrinsics)
+        frames.append((frame, labels, records))
+    return root, frames
+
+
+def test_frames_pass_the_format_check_and_masks_match_ray_cast_meshes(rendered):
+    root, frames = rendered
+    meshes = {m.name: (m.vertices, m.faces) for m in LIBRARY}
+    report = check_dataset(root, meshes)
+    assert report.ok, report.problems[:5]
+    assert report.frames == 3 and report.labels >= 6
+    assert len(report.iou) >= 3  # some unoccluded, untruncated vehicles were checked
+    assert min(iou for *_, iou in report.iou) > 0.98
+
+
+def test_reader_sees_the_kitti_layout(rendered):
+    root, frames = rendered
+    dataset = KittiDataset(root)
+    assert dataset.frame_ids() == ["000000", "000001", "000002"]
+    frame = dataset.frame("000001")
+    left, right = frame.load_stereo()
+    assert left.shape == (375, 1242, 3)
+    calib = frame.load_calib()
+    assert calib.rig.fx == pytest.approx(721.5377)
+    assert calib.rig.baseline == pytest.approx(0.5327)
+    points = frame.load_velodyne()
+    assert points.shape[1] == 4 and len(points) > 10000
+    # LiDAR returns lie on rendered surfaces: projected into the left image, their depth agrees
+    # with the rendered depth map wherever both see the same surface
+    synth_frame = frames[1][0]
+    cam = calib.velodyne_to_cam0(points) + calib.rig.offset
+    front = cam[:, 2] > 2
+    u = np.round(721.5377 * cam[front, 0] / cam[front, 2] + 609.5593).astype(int)
+    v = np.round(721.5377 * cam[front, 1] / cam[front, 2] + 172.854).astype(int)
+    inside = (u >= 0) & (u < 1242) & (v >= 0) & (v < 375)
+    rendered_depth = synth_frame.view_left.depth[v[inside], u[inside]]
+    lidar_depth = cam[front][inside, 2]
+    agree = np.abs(rendered_depth - lidar_depth) < 0.1 + 0.01 * lidar_depth
+    assert agree.mean() > 0.9  # the rest: silhouettes seen from the two mounting points
+
+
+def test_labels_follow_the_visibility(rendered):
+    _, frames = rendered
+    for frame, labels, records in frames:
+        for index, (vis, row, *_rest) in enumerate(records):
+            if row is None:
+                assert vis.visible_pixels < 20
+                continue
+            label = labels[row]
+            assert label.occluded == vis.occlusion_level
+            expected = int(np.searchsorted((0.05, 0.4, 0.8), vis.occluded_fraction, side="right"))
+            assert label.occluded == expected
+            full = frame.view_left.coverage[index]
+            visible = frame.view_left.instance == index + 1
+            assert np.all(full[visible])  # visible pixels are part of the full projection
+            # a vehicle touching the image border is truncated, one well inside is not
+            x1, y1, x2, y2 = label.bbox
+            if 5 < x1 and x2 < 1236 and 5 < y1 and y2 < 369:
+                assert label.truncated == 0.0
+            if label.truncated > 0:
+                assert x1 == 0 or x2 == 1241 or y1 == 0 or y2 == 374
+
+
+def test_same_seed_same_frame():
+    config = SynthConfig(
+        lidar=False, max_vehicles=2, width=400, height=150, focal=240.0, cx=199.5, cy=70.0
+    )
+    a = make_frame(np.random.default_rng([11, 0]), LIBRARY, config)
+    b = make_frame(np.random.default_rng([11, 0]), LIBRARY, config)
+    np.testing.assert_array_equal(a.left, b.left)
+    np.testing.assert_array_equal(a.view_right.instance, b.view_right.instance)
