@@ -56,13 +56,17 @@ OPENCV_SAMPLE = {"pre_filter_cap": 63, "uniqueness_ratio": 10, "speckle_window_s
 
 
 def timed_disparity(left, right, config: StereoConfig, repeats: int = 5):
+    """Median wall-clock and CPU seconds (all threads of this process) per frame. The CPU time
+    is the figure to compare across runs on a shared machine, where wall-clock time depends on
+    what else runs."""
     compute_disparity(left, right, config)  # warm-up (allocations, ELAS tables)
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         disparity = compute_disparity(left, right, config)
-        times.append(time.perf_counter() - start)
-    return disparity, float(np.median(times))
+        wall.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
+    return disparity, float(np.median(wall)), float(np.median(cpu))
 
 
 def disparity_rows(name, left, right, truth, base: StereoConfig, extra_rows=()):
@@ -74,9 +78,10 @@ def disparity_rows(name, left, right, truth, base: StereoConfig, extra_rows=()):
     if elas_available():
         variants.append(("elas", dataclasses.replace(base, matcher="elas")))
     for label, config in variants:
-        disparity, seconds = timed_disparity(left, right, config)
+        disparity, seconds, cpu_seconds = timed_disparity(left, right, config)
         score = d1_error(disparity, truth)
-        rows.append({"frame": name, "method": label, "seconds": seconds, **score._asdict()})
+        row = {"frame": name, "method": label, "seconds": seconds, "cpu_seconds": cpu_seconds}
+        rows.append({**row, **score._asdict()})
         maps[label] = disparity
     for label, disparity in extra_rows:
         rows.append(
@@ -84,6 +89,7 @@ def disparity_rows(name, left, right, truth, base: StereoConfig, extra_rows=()):
                 "frame": name,
                 "method": label,
                 "seconds": None,
+                "cpu_seconds": None,
                 **d1_error(disparity, truth)._asdict(),
             }
         )
@@ -175,7 +181,11 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     kitti = args.shared / "data" / "kitti"
     stereo, scene = StereoConfig(), SceneConfig()
-    results: dict = {"elas_available": elas_available()}
+    results: dict = {
+        "elas_available": elas_available(),
+        "cpu_count": os.cpu_count(),
+        "load_average_at_start": os.getloadavg(),
+    }
 
     # ---- disparity: KITTI 2015 000046
     root = kitti / "stereo2015_000046"
