@@ -33,6 +33,12 @@ unreached (AP 97.5). The devkit skips AOS when any detection has ``alpha == -10`
 (no TP nor FP at a threshold) the precision is taken as 0.
 
 Boxes are ``(x1, y1, x2, y2)`` in pixels; the overlap uses ``x2 - x1`` (no +1), as the devkit.
+
+Checked against the devkit itself: its IMAGE branch (prclibo/kitti_eval, boost-only parts cut,
+compiled outside this repository, which does not ship it) and this module gave the same
+easy/moderate/hard AP and AOS, to the 1e-10 of its printout, on 110 random KITTI-format label
+sets of 1-150 frames with cars, vans, pedestrians, trucks, DontCare areas, heights, occlusions
+and truncations at and around every level boundary, jittered and false detections.
 """
 
 from __future__ import annotations
@@ -212,30 +218,36 @@ def compute_statistics(
 
     ``overlap`` is the (D, G) IoU of detections with ground truth.
     """
+    # plain Python lists: this double loop runs frames x thresholds x difficulties times, and
+    # scalar access to lists is several times faster than to NumPy arrays
     n_det = det.count
-    assigned = np.zeros(n_det, dtype=bool)
-    below_threshold = det.scores < threshold if compute_fp else np.zeros(n_det, dtype=bool)
+    ignored_gt = clean.ignored_gt.tolist()
+    ignored_det = clean.ignored_det.tolist()
+    scores = det.scores.tolist()
+    overlaps = overlap.tolist()
+    assigned = [False] * n_det
+    below = [s < threshold for s in scores] if compute_fp else [False] * n_det
     tp = fp = fn = 0
     tp_scores: list[float] = []
     delta: list[float] = []
     for i in range(gt.count):
-        if clean.ignored_gt[i] == -1:
+        if ignored_gt[i] == -1:
             continue
         det_index = -1
         valid_detection = _NO_DETECTION
         max_overlap = 0.0
         assigned_ignored_det = False
         for j in range(n_det):
-            if clean.ignored_det[j] == -1 or assigned[j] or below_threshold[j]:
+            if ignored_det[j] == -1 or assigned[j] or below[j]:
                 continue
-            o = overlap[j, i]
-            if not compute_fp and o > min_overlap and det.scores[j] > valid_detection:
-                det_index, valid_detection = j, det.scores[j]
+            o = overlaps[j][i]
+            if not compute_fp and o > min_overlap and scores[j] > valid_detection:
+                det_index, valid_detection = j, scores[j]
             elif (
                 compute_fp
                 and o > min_overlap
                 and (o > max_overlap or assigned_ignored_det)
-                and clean.ignored_det[j] == 0
+                and ignored_det[j] == 0
             ):
                 max_overlap, det_index, valid_detection = o, j, 1.0
                 assigned_ignored_det = False
@@ -243,34 +255,35 @@ def compute_statistics(
                 compute_fp
                 and o > min_overlap
                 and valid_detection == _NO_DETECTION
-                and clean.ignored_det[j] == 1
+                and ignored_det[j] == 1
             ):
                 det_index, valid_detection = j, 1.0
                 assigned_ignored_det = True
-        if valid_detection == _NO_DETECTION and clean.ignored_gt[i] == 0:
+        if valid_detection == _NO_DETECTION and ignored_gt[i] == 0:
             fn += 1
         elif valid_detection != _NO_DETECTION and (
-            clean.ignored_gt[i] == 1 or clean.ignored_det[det_index] == 1
+            ignored_gt[i] == 1 or ignored_det[det_index] == 1
         ):
             assigned[det_index] = True
         elif valid_detection != _NO_DETECTION:
             tp += 1
-            tp_scores.append(float(det.scores[det_index]))
+            tp_scores.append(scores[det_index])
             if compute_aos:
                 delta.append(float(gt.alpha[i] - det.alpha[det_index]))
             assigned[det_index] = True
     similarity = 0.0
     if compute_fp:
-        counted = ~assigned & (clean.ignored_det == 0) & ~below_threshold
-        fp = int(np.count_nonzero(counted))
+        fp = sum(
+            1 for j in range(n_det) if not assigned[j] and ignored_det[j] == 0 and not below[j]
+        )
         n_stuff = 0
         if len(clean.dontcare):
-            stuff_overlap = box_overlap(det.boxes, clean.dontcare, criterion=0)
+            stuff_overlap = box_overlap(det.boxes, clean.dontcare, criterion=0).tolist()
             for c in range(len(clean.dontcare)):
                 for j in range(n_det):
-                    if assigned[j] or clean.ignored_det[j] != 0 or below_threshold[j]:
+                    if assigned[j] or ignored_det[j] != 0 or below[j]:
                         continue
-                    if stuff_overlap[j, c] > min_overlap:
+                    if stuff_overlap[j][c] > min_overlap:
                         assigned[j] = True
                         n_stuff += 1
         fp -= n_stuff

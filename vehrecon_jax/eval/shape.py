@@ -11,8 +11,8 @@ Velodyne RMSE
     likelihood uses, in float32 on vehicle-frame coordinates; faces whose squared distances
     agree to the ranking resolution ``2**(bits - 23)`` of its nearest-face search may be taken
     for one another, so a distance can exceed the minimum by a relative 2e-5 for meshes of a
-    few hundred faces, i.e. micrometres); the vehicle's error is ``sqrt(mean(d^2))``. The paper reports the median and the mean over
-    vehicles.
+    few hundred faces, i.e. micrometres); the vehicle's error is ``sqrt(mean(d^2))``. The paper
+    reports the median and the mean over vehicles.
 
 Keypoint RMSE
     ``d_rms = sqrt(mean_k |p_k - q_k|^2)`` over corresponding keypoints in the vehicle frame, and
