@@ -24,7 +24,9 @@ detector stands in for it (an external Mask R-CNN's output can still be read, se
    length, poles and pedestrians on length and roof, trees on roof (canopies lie above the
    height band, trunks are thin).
    Finally the box must have a vehicle's size at the cluster's median depth Z: width
-   ``(x2 - x1) Z / f_x >= min_box_width_m`` (thin poles and signs, smeared in depth, fail here).
+   ``(x2 - x1) Z / f_x >= min_box_width_m`` and height ``(y2 - y1) Z / f_y <= max_box_height_m``:
+   poles and signs, smeared in depth into a car-long footprint, are thin and tall in the image,
+   while a parked car seen along its side at a grazing angle is thin but low.
 5. Mask and box: the pixels of every OBJECT point (any height up to the scene's
    ``object_max_height_m``) whose bird's-eye cell is one of the cluster's cells -- this brings
    back the wheels and lower body below the height band of step 1 -- closed and hole-filled in
@@ -184,6 +186,8 @@ def _detection_of_cluster(
     if box[3] - box[1] < config.min_box_height_px or box[2] <= box[0]:
         return None
     if (box[2] - box[0]) * median_depth / rig.fx < config.min_box_width_m:
+        return None
+    if (box[3] - box[1]) * median_depth / rig.fy > config.max_box_height_m:
         return None
     score = float(1.0 - np.exp(-members.size / (4.0 * config.min_cluster_points)))
     return Detection(box=box, mask=mask, score=score, label="Car", source="stereo")
