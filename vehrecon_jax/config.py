@@ -31,7 +31,6 @@ def _choice(name: str, value, choices) -> None:
         raise ValueError(f"{name} must be one of {', '.join(choices)}; got {value!r}")
 
 
-
 @dataclasses.dataclass(frozen=True)
 class StereoConfig:
     """Dense matching (paper: ELAS; default here OpenCV SGBM, see DESIGN.md) and triangulation.
@@ -141,8 +140,7 @@ class EnergyConfig:
             _choice("terms[]", term, ENERGY_TERMS)
         if len(set(self.terms)) != len(self.terms):
             raise ValueError(f"terms must not repeat, got {list(self.terms)}")
-        for name in ("w_3d", "w_keypoint", "w_wireframe", "w_position", "w_orientation",
-                     "w_shape"):
+        for name in ("w_3d", "w_keypoint", "w_wireframe", "w_position", "w_orientation", "w_shape"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be non-negative, got {getattr(self, name)!r}")
         _positive("sigma_model_m", self.sigma_model_m)
@@ -240,10 +238,20 @@ class CNNConfig:
             raise ValueError(f"input_size must be a positive multiple of 16, got {self.input_size}")
         levels = tuple(int(n) for n in self.viewpoint_levels)
         if not levels or levels[0] < 1 or any(b % a for a, b in zip(levels[:-1], levels[1:])):
-            raise ValueError(f"viewpoint_levels must be positive and each divide the next: {levels}")
+            raise ValueError(
+                f"viewpoint_levels must be positive and each divide the next: {levels}"
+            )
         object.__setattr__(self, "viewpoint_levels", levels)
-        for name in ("learning_rate", "batch_size", "epochs", "plateau_patience", "n_train",
-                     "n_val", "keypoint_sigma", "wireframe_sigma"):
+        for name in (
+            "learning_rate",
+            "batch_size",
+            "epochs",
+            "plateau_patience",
+            "n_train",
+            "n_val",
+            "keypoint_sigma",
+            "wireframe_sigma",
+        ):
             _positive(name, getattr(self, name))
         if not 0 < self.plateau_factor < 1:
             raise ValueError("plateau_factor must be in (0, 1)")
@@ -268,7 +276,7 @@ class DetectConfig:
     bev_cell_m: float = 0.20  # bird's-eye occupancy cell for clustering
     min_cell_points: int = 3  # a cell is occupied with at least this many points
     min_cluster_points: int = 150
-    min_length_m: float = 1.2  # longest footprint side (partly seen, truncated cars included)
+    min_length_m: float = 1.5  # longest footprint side (partly seen, truncated cars included)
     max_length_m: float = 7.0
     max_width_m: float = 3.0  # shorter footprint side
     min_top_m: float = 0.9  # the cluster's top (95th percentile height) must lie in [min, max]
@@ -276,7 +284,8 @@ class DetectConfig:
     split_length_m: float = 5.5  # longer clusters are cut at their deepest valley
     split_valley_ratio: float = 0.25
     min_box_height_px: float = 15.0
-    min_box_width_m: float = 1.0  # box width at the cluster's depth (rejects poles, signs)
+    min_box_width_m: float = 0.4  # box width at the cluster's depth (rejects poles, signs)
+    max_box_height_m: float = 2.4  # box height at the cluster's depth (rejects poles, signs)
 
     def __post_init__(self):
         if not self.source:
@@ -326,7 +335,9 @@ def _check_type(value: Any, annotation: Any) -> bool:
 def from_dict(cls, data: dict, source: str | Path | None = None, prefix: str = ""):
     """Builds the dataclass ``cls`` from a nested dict, validating keys, types and values."""
     if not isinstance(data, dict):
-        raise InputError(source, f"[{prefix or 'root'}]: expected a table, got {type(data).__name__}")
+        raise InputError(
+            source, f"[{prefix or 'root'}]: expected a table, got {type(data).__name__}"
+        )
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     kwargs = {}
