@@ -57,15 +57,28 @@ def _leaf_name(path) -> str:
     return jax.tree_util.keystr(path)
 
 
-def _pad_axis(x: np.ndarray, size: int, axis: int) -> np.ndarray:
+#: The variable-size fields of :class:`vehrecon_jax.energy.observation.Observation` (names only:
+#: inference does not import the energies) and the values their padding rows hold there.
+OBSERVATION_VARIABLE_AXES = {"points": 0, "point_mask": 0, "point_sigma": 0}
+OBSERVATION_PAD_VALUES = {"point_sigma": 1.0}
+
+
+def _pad_axis(x: np.ndarray, size: int, axis: int, value=0) -> np.ndarray:
     widths = [(0, 0)] * x.ndim
     widths[axis] = (0, size - x.shape[axis])
-    return np.pad(x, widths)  # zeros; False for bool
+    return np.pad(x, widths, constant_values=value)
 
 
-def stack_padded(observations: Sequence, variable_axes: Mapping[str, int],
-                 point_buckets: Sequence[int], vehicle_buckets: Sequence[int]):
+def stack_padded(
+    observations: Sequence,
+    variable_axes: Mapping[str, int],
+    point_buckets: Sequence[int],
+    vehicle_buckets: Sequence[int],
+    pad_values: Mapping[str, float] | None = None,
+):
     """Pads and stacks per-vehicle observations; returns (batched pytree, number of vehicles).
+
+    ``pad_values`` gives the fill of a variable field (default 0, i.e. False for masks).
 
     Raises:
       ValueError: no observation, differing tree structures, or a non-variable leaf whose shape
@@ -87,11 +100,14 @@ def stack_padded(observations: Sequence, variable_axes: Mapping[str, int],
         if name in variable_axes:
             axis = variable_axes[name]
             size = bucket_size(max(x.shape[axis] for x in leaves), point_buckets)
-            leaves = [_pad_axis(x, size, axis) for x in leaves]
+            value = (pad_values or {}).get(name, 0)
+            leaves = [_pad_axis(x, size, axis, value) for x in leaves]
         elif any(x.shape != leaves[0].shape for x in leaves):
             shapes = sorted({x.shape for x in leaves})
-            raise ValueError(f"observation field {name!r} differs in shape between vehicles "
-                             f"({shapes}) but is not in variable_axes")
+            raise ValueError(
+                f"observation field {name!r} differs in shape between vehicles "
+                f"({shapes}) but is not in variable_axes"
+            )
         leaves += [leaves[0]] * (n_padded - n_vehicles)
         stacked.append(np.stack(leaves))
     return jax.tree_util.tree_unflatten(treedef, stacked), n_vehicles
@@ -100,18 +116,25 @@ def stack_padded(observations: Sequence, variable_axes: Mapping[str, int],
 def stack_states(states: Sequence[VehicleState], n_padded: int) -> VehicleState:
     """Stacks per-vehicle initial particles, repeating the first up to ``n_padded``."""
     states = list(states) + [states[0]] * (n_padded - len(states))
-    return VehicleState(*(np.stack([np.asarray(f, np.float32) for f in field])
-                          for field in zip(*states, strict=True)))
+    return VehicleState(
+        *(
+            np.stack([np.asarray(f, np.float32) for f in field])
+            for field in zip(*states, strict=True)
+        )
+    )
 
 
 @partial(jax.jit, static_argnames=("energy_fn", "config"))
 def _infer_batch(keys, initial_particles, observations, shared, energy_fn, config):
     if shared is None:
+
         def run(key, initial, observation):
             return infer_vehicle(key, initial, energy_fn, observation, config)
     else:
+
         def run(key, initial, observation):
             return infer_vehicle(key, initial, energy_fn, (observation, shared), config)
+
     return jax.vmap(run)(keys, initial_particles, observations)
 
 
@@ -120,10 +143,16 @@ def vehicle_keys(key, n: int):
     return jax.vmap(lambda i: jax.random.fold_in(key, i))(np.arange(n, dtype=np.uint32))
 
 
-def infer_vehicles(key, initial_particles: Sequence[VehicleState], observations: Sequence,
-                   energy_fn: EnergyFn, config: SMCConfig,
-                   variable_axes: Mapping[str, int] | None = None,
-                   shared=None) -> InferenceResult:
+def infer_vehicles(
+    key,
+    initial_particles: Sequence[VehicleState],
+    observations: Sequence,
+    energy_fn: EnergyFn,
+    config: SMCConfig,
+    variable_axes: Mapping[str, int] | None = None,
+    shared=None,
+    pad_values: Mapping[str, float] | None = None,
+) -> InferenceResult:
     """Runs the inference for every vehicle of a frame as one compiled, vmapped call.
 
     Args:
@@ -133,17 +162,20 @@ def infer_vehicles(key, initial_particles: Sequence[VehicleState], observations:
       energy_fn: ``energy_fn(state, obs) -> scalar``, hashable (a module-level function or one
         reused object: it is a static argument of jit).
       config: the SMC section.
-      variable_axes: field name -> axis padded to ``config.point_buckets``.
+      variable_axes: field name -> axis padded to ``config.point_buckets`` (for the energy's
+        ``Observation``: :data:`OBSERVATION_VARIABLE_AXES`, with :data:`OBSERVATION_PAD_VALUES`).
       shared: an optional pytree passed to every vehicle unbatched (see module docs).
     Returns:
       InferenceResult with a leading vehicle axis, padding removed.
     """
     if len(initial_particles) != len(observations):
         raise ValueError("one initial particle per observation is needed")
-    batched, n_vehicles = stack_padded(observations, variable_axes or {}, config.point_buckets,
-                                       config.vehicle_buckets)
+    batched, n_vehicles = stack_padded(
+        observations, variable_axes or {}, config.point_buckets, config.vehicle_buckets, pad_values
+    )
     n_padded = bucket_size(n_vehicles, config.vehicle_buckets)
     initial = stack_states(initial_particles, n_padded)
-    result = _infer_batch(vehicle_keys(key, n_padded), initial, batched, shared,
-                          energy_fn=energy_fn, config=config)
+    result = _infer_batch(
+        vehicle_keys(key, n_padded), initial, batched, shared, energy_fn=energy_fn, config=config
+    )
     return jax.tree_util.tree_map(lambda x: x[:n_vehicles], result)

@@ -42,8 +42,9 @@ class InferenceResult(NamedTuple):
     trace: SMCTrace
 
 
-def infer_vehicle(key, initial_particle: VehicleState, energy_fn: EnergyFn, obs,
-                  config: SMCConfig) -> InferenceResult:
+def infer_vehicle(
+    key, initial_particle: VehicleState, energy_fn: EnergyFn, obs, config: SMCConfig
+) -> InferenceResult:
     """Sampler (+ refinement if configured) for one vehicle; pure, jittable, deterministic."""
     final, trace = run_smc(key, initial_particle, energy_fn, obs, config)
     seeds, seed_energies = select_seeds(final.particles, final.energies, config.n_seeds)

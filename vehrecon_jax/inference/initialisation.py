@@ -1,7 +1,10 @@
 """The initial particle s_0^1 of the sampler (paper, "Inference", "Initialisation").
 
 - Position t_0^1: the centre of the minimum-area 2D rectangle enclosing the vehicle's 3D points
-  X_v projected onto the ground plane (the G frame's x-y plane).
+  X_v projected onto the ground plane (the G frame's x-y plane). When stereo sees only two sides
+  (an L of points, a right-triangle hull) the box along the two sides and the box along the
+  hypotenuse have the same area, so noise decides between centres about 0.8 m apart for a car;
+  the sampler's +-1.5 m first interval covers that (tested).
 - Heading theta_0^1: the most likely viewpoint of the CNN's distribution Pi_vartheta, turned into
   a heading with the ray to t_0^1 (``heading_from_viewpoint`` of
   :mod:`vehrecon_jax.geometry.viewpoint`, the one place for that convention).
@@ -22,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vehrecon_jax.errors import InputError
+from vehrecon_jax.geometry.ground import GroundFrame
 from vehrecon_jax.geometry.viewpoint import heading_from_viewpoint
 from vehrecon_jax.state import VehicleState
 
@@ -93,19 +97,27 @@ def minimum_area_rectangle(points: np.ndarray) -> Rectangle:
     return Rectangle(centre, size, float(angles[best]))
 
 
-def initial_position(points_ground: np.ndarray, mask: np.ndarray | None = None,
-                     source: str = "vehicle points") -> np.ndarray:
+def initial_position(
+    points: np.ndarray,
+    mask: np.ndarray | None = None,
+    ground: GroundFrame | None = None,
+    source: str = "vehicle points",
+) -> np.ndarray:
     """t_0^1: centre of the minimum-area rectangle of the points' ground projections.
 
     Args:
-      points_ground: (N, 2) or (N, 3) vehicle points in G (only x, y are used: the projection
-        onto the ground plane is dropping z_G).
+      points: (N, 3) vehicle points in C when ``ground`` is given, else (N, 2) or (N, 3) in G
+        (projecting onto the ground plane is dropping z_G).
       mask: (N,) bool, valid points (padding excluded); None: all.
+      ground: the ground frame, to move camera-frame points into G.
     Raises:
       InputError: no valid point.
     """
-    points = np.asarray(points_ground, dtype=np.float64)
-    points = points.reshape(-1, points.shape[-1])[:, :2]
+    points = np.asarray(points, dtype=np.float64)
+    points = points.reshape(-1, points.shape[-1])
+    if ground is not None:
+        points = np.asarray(ground.to_ground(points), dtype=np.float64)
+    points = points[:, :2]
     if mask is not None:
         points = points[np.asarray(mask, dtype=bool).reshape(-1)]
     points = points[np.all(np.isfinite(points), axis=1)]
@@ -115,8 +127,9 @@ def initial_position(points_ground: np.ndarray, mask: np.ndarray | None = None,
 
 
 def viewpoint_bin_centres(n_bins: int) -> jnp.ndarray:
-    """Default viewpoint bins: bin k centred at ``k 2 pi / n_bins`` (bin 0 = front head-on)."""
-    return jnp.arange(n_bins, dtype=jnp.float32) * (2 * jnp.pi / n_bins)
+    """Default viewpoint bins, those of the energy's ``Observation``: n equal bins over
+    [0, 2 pi), bin k = ``[k, k + 1) 2 pi / n``, so its centre is ``(k + 1/2) 2 pi / n``."""
+    return (jnp.arange(n_bins, dtype=jnp.float32) + 0.5) * (2 * jnp.pi / n_bins)
 
 
 def most_likely_viewpoint(viewpoint_probs, bin_centres=None) -> jnp.ndarray:
@@ -138,11 +151,22 @@ def initial_shape(type_probs, type_modes) -> jnp.ndarray:
     return jnp.asarray(type_modes, jnp.float32)[jnp.argmax(jnp.asarray(type_probs), axis=-1)]
 
 
-def initial_particle(points_ground: np.ndarray, viewpoint_probs, type_probs, type_modes,
-                     mask: np.ndarray | None = None, bin_centres=None,
-                     source: str = "vehicle points") -> VehicleState:
-    """s_0^1 = (t_0^1, theta_0^1, gamma_0^1) as the paper's "Initialisation" defines it."""
-    translation = jnp.asarray(initial_position(points_ground, mask, source))
+def initial_particle(
+    points: np.ndarray,
+    viewpoint_probs,
+    type_probs,
+    type_modes,
+    mask: np.ndarray | None = None,
+    ground: GroundFrame | None = None,
+    bin_centres=None,
+    source: str = "vehicle points",
+) -> VehicleState:
+    """s_0^1 = (t_0^1, theta_0^1, gamma_0^1) as the paper's "Initialisation" defines it.
+
+    ``points``/``mask``/``ground`` as :func:`initial_position`; ``viewpoint_probs`` (n_bins,),
+    ``type_probs`` (T,), ``type_modes`` (T, n_s) (``ShapeModel.type_modes``).
+    """
+    translation = jnp.asarray(initial_position(points, mask, ground, source))
     return VehicleState(
         translation=translation,
         heading=initial_heading(viewpoint_probs, translation, bin_centres).astype(jnp.float32),

@@ -39,6 +39,7 @@ def _sanitised(energy: Energy) -> Energy:
     def value(state):
         e = energy(state).astype(jnp.float32)
         return jnp.where(jnp.isnan(e), jnp.inf, e)
+
     return value
 
 
@@ -76,6 +77,7 @@ def refine_one(state: VehicleState, energy: Energy, config: SMCConfig):
 
 def refine_seeds(seeds: VehicleState, energy_fn: EnergyFn, obs, config: SMCConfig):
     """Refines every seed (leading axis) at once; returns (states, energies), seed order kept."""
+
     def energy(state):
         return energy_fn(state, obs)
 

@@ -33,6 +33,7 @@ fields of :class:`~vehrecon_jax.state.VehicleState`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -74,17 +75,33 @@ class SMCState(NamedTuple):
 
 
 class SMCTrace(NamedTuple):
-    """Per-iteration record of a run (leading axis n_it, iterations j = 1..n_it)."""
+    """Per-iteration record of a run (leading axis n_it, iterations j = 1..n_it).
 
+    Attributes:
+      seeds, seed_energies: the n_b seeds iteration j drew from (the lowest of population j-1),
+        lowest first: (n_it, n_b, ...) and (n_it, n_b).
+      population_best_energy, best_energy: (n_it,) after iteration j.
+      half_widths: w_j, VehicleState with leading axis n_it.
+    """
+
+    seeds: VehicleState
+    seed_energies: jnp.ndarray
     population_best_energy: jnp.ndarray
     best_energy: jnp.ndarray
     half_widths: VehicleState
 
 
 def wrap_heading(heading):
-    """Wraps to [-pi, pi), strictly: float32 rounding of ``(x + pi) % 2pi`` can give 2pi."""
+    """Wraps to [-pi, pi), strictly, leaving angles already inside bit-identical.
+
+    ``(x + pi) % 2pi - pi`` alone perturbs about a fifth of the in-range float32 angles by an
+    ulp (measured), so a kept seed would no longer equal itself; the extra ``where`` guards
+    the half-open upper end against rounding.
+    """
     wrapped = (heading + jnp.pi) % (2 * jnp.pi) - jnp.pi
-    return jnp.where(wrapped >= jnp.pi, wrapped - 2 * jnp.pi, wrapped)
+    wrapped = jnp.where(wrapped >= jnp.pi, wrapped - 2 * jnp.pi, wrapped)
+    inside = (heading >= -jnp.pi) & (heading < jnp.pi)
+    return jnp.where(inside, heading, wrapped)
 
 
 def interval_half_widths(config: SMCConfig, n_shape: int, iteration=0) -> VehicleState:
@@ -97,26 +114,56 @@ def interval_half_widths(config: SMCConfig, n_shape: int, iteration=0) -> Vehicl
     )
 
 
-def draw_offspring(key, seeds: VehicleState, half_widths: VehicleState, n_per_seed: int,
-                   keep_seeds: bool) -> VehicleState:
-    """``n_per_seed`` particles per seed, uniform in ``seed +- half_widths``, seed-major order.
+def unit_noise(key, n_particles: int, n_dims: int) -> jnp.ndarray:
+    """(n_particles, n_dims) uniform in [-1, 1): the random numbers of one population.
 
-    Offspring ``k * n_per_seed + i`` belongs to seed ``k``. With ``keep_seeds`` offspring
-    ``i = 0`` of every seed is the seed itself. The heading is wrapped to [-pi, pi).
+    One generator call per population, for all fields at once (each threefry instance costs
+    about a second of compile time on these machines).
+    """
+    return jax.random.uniform(key, (n_particles, n_dims), jnp.float32, -1.0, 1.0)
+
+
+def state_dims(state: VehicleState) -> int:
+    """Scalars per particle: 2 + 1 + n_s."""
+    return sum(math.prod(leaf.shape[1:]) for leaf in jax.tree_util.tree_leaves(state))
+
+
+def offspring_from_noise(
+    unit, seeds: VehicleState, half_widths: VehicleState, keep_seeds: bool
+) -> VehicleState:
+    """Offspring ``seed + unit * half_widths`` for (n_seeds * n_per_seed, n_dims) noise ``unit``.
+
+    Offspring ``k * n_per_seed + i`` belongs to seed ``k`` (seed-major order). With
+    ``keep_seeds`` offspring ``i = 0`` of every seed is the seed itself. The heading is wrapped
+    to [-pi, pi).
     """
     leaves, treedef = jax.tree_util.tree_flatten(seeds)
     width_leaves = treedef.flatten_up_to(half_widths)
-    keys = jax.random.split(key, len(leaves))
-    children = []
-    for leaf_key, seed, width in zip(keys, leaves, width_leaves, strict=True):
-        n_seeds, event = seed.shape[0], seed.shape[1:]
-        unit = jax.random.uniform(leaf_key, (n_seeds, n_per_seed, *event), seed.dtype, -1.0, 1.0)
-        if keep_seeds:
-            unit = unit.at[:, 0].set(0.0)
-        child = seed[:, None] + unit * width
+    n_seeds = leaves[0].shape[0]
+    n_per_seed = unit.shape[0] // n_seeds
+    unit = unit.reshape(n_seeds, n_per_seed, unit.shape[-1])
+    if keep_seeds:
+        unit = unit.at[:, 0].set(0.0)
+    children, start = [], 0
+    for seed, width in zip(leaves, width_leaves, strict=True):
+        event = seed.shape[1:]
+        size = math.prod(event)
+        offset = unit[..., start : start + size].reshape((n_seeds, n_per_seed, *event))
+        start += size
+        child = seed[:, None] + offset.astype(seed.dtype) * width
         children.append(child.reshape((n_seeds * n_per_seed, *event)))
     offspring = jax.tree_util.tree_unflatten(treedef, children)
     return offspring._replace(heading=wrap_heading(offspring.heading))
+
+
+def draw_offspring(
+    key, seeds: VehicleState, half_widths: VehicleState, n_per_seed: int, keep_seeds: bool
+) -> VehicleState:
+    """``n_per_seed`` particles per seed, uniform in ``seed +- half_widths`` (see
+    :func:`offspring_from_noise` for order and ``keep_seeds``)."""
+    n_seeds = jax.tree_util.tree_leaves(seeds)[0].shape[0]
+    unit = unit_noise(key, n_seeds * n_per_seed, state_dims(seeds))
+    return offspring_from_noise(unit, seeds, half_widths, keep_seeds)
 
 
 def evaluate(energy: Energy, particles: VehicleState) -> jnp.ndarray:
@@ -163,9 +210,17 @@ def _as_state(particle: VehicleState) -> VehicleState:
 def init(key, initial_particle: VehicleState, energy: Energy, config: SMCConfig) -> SMCState:
     """Population 0: n_p particles uniform in ``s_0^1 +- w_0`` (s_0^1 first if keep_seeds)."""
     initial_particle = _as_state(initial_particle)
+    seeds = jax.tree_util.tree_map(lambda x: x[None], initial_particle)
+    return _init_from_noise(
+        unit_noise(key, config.n_particles, state_dims(seeds)), initial_particle, energy, config
+    )
+
+
+def _init_from_noise(unit, initial_particle, energy, config):
+    initial_particle = _as_state(initial_particle)
     widths = interval_half_widths(config, initial_particle.shape.shape[-1], 0)
     seeds = jax.tree_util.tree_map(lambda x: x[None], initial_particle)
-    particles = draw_offspring(key, seeds, widths, config.n_particles, config.keep_seeds)
+    particles = offspring_from_noise(unit, seeds, widths, config.keep_seeds)
     state = SMCState(
         particles=particles,
         energies=evaluate(energy, particles),
@@ -181,41 +236,52 @@ def init(key, initial_particle: VehicleState, energy: Energy, config: SMCConfig)
 
 def step(key, state: SMCState, energy: Energy, config: SMCConfig) -> SMCState:
     """One resampling iteration j = ``state.iteration + 1`` (pure; one vmapped energy call)."""
-    n_particles = state.energies.shape[0]
-    n_per_seed = n_particles // config.n_seeds
-    seeds, _ = select_seeds(state.particles, state.energies, config.n_seeds)
+    unit = unit_noise(key, state.energies.shape[0], state_dims(state.particles))
+    return _step_from_noise(unit, state, energy, config)[0]
+
+
+def _step_from_noise(unit, state: SMCState, energy: Energy, config: SMCConfig):
+    seeds, seed_energies = select_seeds(state.particles, state.energies, config.n_seeds)
     iteration = state.iteration + 1
     widths = interval_half_widths(config, state.particles.shape.shape[-1], iteration)
-    particles = draw_offspring(key, seeds, widths, n_per_seed, config.keep_seeds)
+    particles = offspring_from_noise(unit, seeds, widths, config.keep_seeds)
     new_state = state._replace(
         particles=particles,
         energies=evaluate(energy, particles),
         half_widths=widths,
         iteration=iteration,
     )
-    return _with_bests(new_state)
+    return _with_bests(new_state), seeds, seed_energies
 
 
-def run_smc(key, initial_particle: VehicleState, energy_fn: EnergyFn, obs,
-            config: SMCConfig) -> tuple[SMCState, SMCTrace]:
+def run_smc(
+    key, initial_particle: VehicleState, energy_fn: EnergyFn, obs, config: SMCConfig
+) -> tuple[SMCState, SMCTrace]:
     """The whole sampler for one vehicle: :func:`init` then ``n_it`` :func:`step` in a scan.
 
-    Pure and jittable (``energy_fn`` and ``config`` static). The same key gives bit-identical
-    results. Returns the final state (its ``population_best_particle`` is the paper's result)
-    and the per-iteration trace.
+    Pure and jittable (``energy_fn`` and ``config`` static). Bit-identical to calling
+    ``init(k_0)`` and ``step(k_j)`` by hand with ``k_0, ..., k_n_it = split(key, n_it + 1)``;
+    the random numbers of all populations are drawn in one vmapped call up front. Returns the
+    final state (its ``population_best_particle`` is the paper's result) and the trace.
     """
+
     def energy(state):
         return energy_fn(state, obs)
 
-    init_key, iteration_key = jax.random.split(key)
-    state = init(init_key, initial_particle, energy, config)
+    initial_particle = _as_state(initial_particle)
+    n_dims = state_dims(jax.tree_util.tree_map(lambda x: x[None], initial_particle))
+    keys = jax.random.split(key, config.n_iterations + 1)
+    noise = jax.vmap(lambda k: unit_noise(k, config.n_particles, n_dims))(keys)
+    state = _init_from_noise(noise[0], initial_particle, energy, config)
 
-    def body(carry, step_key):
-        new = step(step_key, carry, energy, config)
-        return new, SMCTrace(new.population_best_energy, new.best_energy, new.half_widths)
+    def body(carry, unit):
+        new, seeds, seed_energies = _step_from_noise(unit, carry, energy, config)
+        trace = SMCTrace(
+            seeds, seed_energies, new.population_best_energy, new.best_energy, new.half_widths
+        )
+        return new, trace
 
-    keys = jax.random.split(iteration_key, config.n_iterations)
-    return lax.scan(body, state, keys)
+    return lax.scan(body, state, noise[1:])
 
 
 def energy_evaluations(config: SMCConfig) -> int:
