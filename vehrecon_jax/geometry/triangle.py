@@ -114,17 +114,19 @@ def _index_bits(n_faces: int) -> int:
 
 
 def _pack(distance_sq, face, bits: int):
-    """``distance_sq`` (>= 0) as int32 bits with the lowest ``bits`` mantissa bits set to ``face``.
+    """``distance_sq`` (>= 0) as integer bits with the lowest ``bits`` mantissa bits = ``face``.
 
     Non-negative IEEE floats order like their bit patterns, so the integer minimum of packed
     values is attained by (one of) the nearest faces, and carries its index along: one minimum
     instead of a minimum plus a select, which XLA would compute as two fusions that evaluate
     the whole distance twice (measured: about 2.5x slower). Only the ranking uses the packed
-    value, with its ``23 - bits`` mantissa bits (a relative resolution of ``2**(bits - 23)``,
-    3e-5 for 256 faces); the distance itself is evaluated again exactly for the chosen face.
+    value, with its remaining mantissa bits (float32: a relative resolution of
+    ``2**(bits - 23)``, 3e-5 for 256 faces); the distance itself is evaluated again exactly for
+    the chosen face. The integer type matches the float's width (int32 / int64).
     """
-    keep = jnp.int32(-(1 << bits))  # ...1110000: clears the low bits
-    return (jax.lax.bitcast_convert_type(distance_sq, jnp.int32) & keep) | face
+    int_type = jnp.int64 if distance_sq.dtype == jnp.float64 else jnp.int32
+    keep = jnp.asarray(-(1 << bits), int_type)  # ...1110000: clears the low bits
+    return (jax.lax.bitcast_convert_type(distance_sq, int_type) & keep) | face.astype(int_type)
 
 
 def nearest_faces(points: jnp.ndarray, tri: TriangleConstants) -> jnp.ndarray:
@@ -148,9 +150,10 @@ def nearest_faces(points: jnp.ndarray, tri: TriangleConstants) -> jnp.ndarray:
         packed = _pack(_distance_sq_xyz(px, py, pz, constants), index, bits)
         return jnp.minimum(best, packed), None
 
-    init = jnp.full(points.shape[:1], jnp.iinfo(jnp.int32).max, jnp.int32)
+    int_type = jnp.int64 if points.dtype == jnp.float64 else jnp.int32
+    init = jnp.full(points.shape[:1], jnp.iinfo(int_type).max, int_type)
     best, _ = jax.lax.scan(visit, init, (jnp.arange(n_faces, dtype=jnp.int32), tri))
-    return best & ((1 << bits) - 1)
+    return (best & ((1 << bits) - 1)).astype(jnp.int32)
 
 
 def point_mesh_distance_sq(points: jnp.ndarray, triangles: jnp.ndarray) -> jnp.ndarray:
