@@ -4,6 +4,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 from vehrecon_jax.config import SceneConfig
 from vehrecon_jax.geometry.ground import GroundFrame
@@ -58,3 +61,24 @@ def test_grid_is_a_jittable_pytree():
         return jnp.sum(g.rho * g.known) * g.cell_size**2
 
     assert float(free_area(grid)) == pytest.approx(12 * 0.0625)
+
+
+@given(
+    points=hnp.arrays(
+        np.float64, st.tuples(st.integers(1, 60), st.just(3)), elements=st.floats(-12, 12)
+    ),
+    labels=st.lists(st.sampled_from([GROUND, OBJECT, IGNORED]), min_size=60, max_size=60),
+)
+def test_counts_add_up_and_rho_is_a_probability(points, labels):
+    labels = np.array(labels[: points.shape[0]])
+    frame = GroundFrame.level(1.65)
+    config = SceneConfig(cell_size_m=0.5, grid_range_m=10.0, grid_lateral_m=5.0)
+    grid = build_free_space_grid(points, labels, frame, config)
+    xy = frame.to_ground(points)[:, :2]
+    cell = np.floor((xy - np.array([0.0, -5.0])) / 0.5)  # the cell rule, also at the edges
+    inside = np.all((cell >= 0) & (cell < 20), axis=1)
+    assert grid.n_ground.sum() == np.sum(inside & (labels == GROUND))
+    assert grid.n_object.sum() == np.sum(inside & (labels == OBJECT))
+    assert np.all((grid.rho >= 0) & (grid.rho <= 1))
+    np.testing.assert_array_equal(grid.known, grid.n_ground + grid.n_object > 0)
+    assert np.all(grid.rho[~grid.known] == 0)
