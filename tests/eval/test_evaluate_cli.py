@@ -15,13 +15,16 @@ occurs twice among the 50 easy cars. Besides, each frame has a van with a car pr
 (occlusion 1) predicted exactly; frame 0 has a hard car (occlusion 2) that is missed, frame 1 a
 low-scoring false positive. Frames 0 and 5 carry Velodyne points 1 mm inside slot 4's box faces
 and a fitted mesh 0.1 m inside the box (RMSE 0.099 m). All scores are 1 but the false one, so at
-every recall position all hits count and AOS = AP * mean orientation similarity.
+every recall position all hits count and AOS = AP * mean orientation similarity. Vehicle extras
+(``vehicles/<id>.json``) give every easy car the reference type "sedan", ranked 0, 1, 2, 3, 0 in
+the predicted type distribution of slots 0..4, and keypoints off by 0, 0.1, 0.2, 0.3, 0.4 m.
 """
 
 from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -46,6 +49,10 @@ POSITION_ERROR = ((0.1, "lon"), (0.3, "lat"), (0.6, "lon"), (1.0, "lat"), (0.0, 
 HEADING_ERROR_DEG = (3.0, 7.5, 15.0, 30.0, 0.0)
 N_FRAMES = 10
 VELODYNE_FRAMES = (0, 5)
+TYPE_RANK = (0, 1, 2, 3, 0)
+KEYPOINT_ERROR_M = (0.0, 0.1, 0.2, 0.3, 0.4)
+KEYPOINTS_V = [[2.0, 0.9, 0.3], [-2.0, 0.9, 0.3], [1.0, -0.8, 1.4], [-1.5, 0.0, 1.45]]
+TYPES = ("compact", "sedan", "SUV", "estate", "sports", "truck", "van")
 
 
 def calibration():
@@ -122,12 +129,32 @@ def write_dataset(tmp_path, heading_flip=False):
             refs.append(label("Car", 8, (6.0, 1.65, 35.0), 0.5, occluded=2))
         if frame == 1:
             preds.append(label("Car", 9, (-6.0, 1.65, 30.0), 0.5, score=0.5))
+        write_extras(gt_root, pred_dir, frame_id)
         write_labels(gt_root / "label_2" / f"{frame_id}.txt", refs)
         write_labels(pred_dir / "label_2" / f"{frame_id}.txt", preds)
         write_calib(gt_root / "calib" / f"{frame_id}.txt", calib)
         if frame in VELODYNE_FRAMES and not heading_flip:
             write_vehicle_scan(gt_root, pred_dir, frame_id, refs[4])
     return gt_root, pred_dir
+
+
+def write_extras(gt_root: Path, pred_dir: Path, frame_id: str):
+    """Reference type and keypoints of slots 0..4 (as ``vehrecon synth`` writes them, plus a
+    vehicle without a label row); predicted distributions and keypoints in label-row order.
+    """
+    refs = [{"label_row": j, "type": "sedan", "keypoints_v": KEYPOINTS_V} for j in range(5)]
+    refs.append({"label_row": None, "type": "van"})
+    preds = []
+    for j in range(5):
+        # sedan gets the (rank + 1)-th highest probability
+        others = [t for t in TYPES if t != "sedan"]
+        order = others[: TYPE_RANK[j]] + ["sedan"] + others[TYPE_RANK[j] :]
+        probs = {name: 0.4 - 0.05 * k for k, name in enumerate(order)}
+        keypoints = (np.array(KEYPOINTS_V) + [KEYPOINT_ERROR_M[j], 0.0, 0.0]).tolist()
+        preds.append({"type_distribution": probs, "keypoints_v": keypoints})
+    for root, document in ((gt_root, {"vehicles": refs}), (pred_dir, {"vehicles": preds})):
+        (root / "vehicles").mkdir(parents=True, exist_ok=True)
+        (root / "vehicles" / f"{frame_id}.json").write_text(json.dumps(document))
 
 
 def write_vehicle_scan(gt_root, pred_dir, frame_id, ref):
@@ -224,9 +251,31 @@ def test_evaluate_end_to_end(tmp_path, capsys):
     assert easy["velodyne_rmse_median_m"] == pytest.approx(0.099, abs=1e-4)
     assert easy["velodyne_rmse_mean_m"] == pytest.approx(0.099, abs=1e-4)
 
+    # types: ranks 0, 1, 2, 3, 0 -> top-1 2/5, top-2 3/5, top-3 4/5
+    assert (easy["type_top1"], easy["type_top2"], easy["type_top3"]) == (40.0, 60.0, 80.0)
+    assert easy["type_n"] == 50
+    # keypoints: d_rms = 0, 0.1, ..., 0.4 (10 each) -> sqrt(mean(d^2)) = sqrt(0.06)
+    assert easy["keypoint_rmse_m"] == pytest.approx(math.sqrt(0.06))
+    assert easy["keypoint_n"] == 50
+    assert moderate["type_n"] == 50  # the occlusion-1 cars have no extras
+
     printed = capsys.readouterr().out
     assert "| easy | 50 | 100.0 | 40.0 | 60.0 | 80.0 | 40.0 | 60.0 | 80.0 | 32.0 |" in printed
     assert "Tab. EvalLongLat" in printed and "σ_x [m]" in printed
+
+
+def test_pose_types_can_add_vans(tmp_path):
+    """With --pose-types Car,Van the ten easy vans (predicted exactly) join the pose metrics;
+    AP stays the devkit's car evaluation.
+    """
+    gt_root, pred_dir = write_dataset(tmp_path)
+    out = tmp_path / "eval.json"
+    assert run_cli(gt_root, pred_dir, out, "--pose-types", "Car,Van") == 0
+    easy = json.loads(out.read_text())["easy"]
+    assert (easy["n_gt"], easy["n"], easy["recall"]) == (60, 60, 100.0)
+    assert easy["t25"] == pytest.approx(100 * 30 / 60)
+    assert easy["ap"] == pytest.approx(100.0)
+    assert run_cli(gt_root, pred_dir, out, "--pose-types", "Bus") == 2
 
 
 def test_flipped_headings_zero_aos_and_wrap_to_180(tmp_path):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from vehrecon_jax.data.atomic import atomic_write_text
 from vehrecon_jax.errors import InputError
-from vehrecon_jax.eval.kitti_results import evaluate_folder
+from vehrecon_jax.eval.kitti_results import DEFAULT_POSE_TYPES, MATCH_TYPES, evaluate_folder
 from vehrecon_jax.eval.matching import DEFAULT_MATCH_IOU
 from vehrecon_jax.eval.tables import markdown_report
 
@@ -49,6 +49,14 @@ def register(subparsers) -> None:
         help="enlarge reference boxes by this many metres per side when "
         "selecting Velodyne points (default 0: inside the box, as the paper)",
     )
+    parser.add_argument(
+        "--pose-types",
+        default=",".join(t.capitalize() for t in DEFAULT_POSE_TYPES),
+        help="comma-separated reference types whose pose and shape are evaluated, "
+        f"among {', '.join(t.capitalize() for t in MATCH_TYPES)} (default: Car, "
+        "as KITTI; rendered benchmarks may add Van,Truck). AP/AOS/OS stay the "
+        "devkit's Car evaluation.",
+    )
     parser.set_defaults(run=run)
 
 
@@ -57,12 +65,19 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--match-iou", f"must be in (0, 1], got {args.match_iou}")
     if args.box_margin < 0:
         raise InputError("--box-margin", f"must not be negative, got {args.box_margin}")
+    pose_types = tuple(t.strip().lower() for t in args.pose_types.split(",") if t.strip())
+    if not pose_types or not set(pose_types) <= set(MATCH_TYPES):
+        raise InputError(
+            "--pose-types",
+            f"must list types among {', '.join(MATCH_TYPES)}; got {args.pose_types!r}",
+        )
     results = evaluate_folder(
         args.pred,
         args.gt,
         match_iou=args.match_iou,
         velodyne=args.velodyne,
         box_margin_m=args.box_margin,
+        pose_types=pose_types,
     )
     results["settings"]["pred"] = str(args.pred)
     results["settings"]["gt"] = str(args.gt)

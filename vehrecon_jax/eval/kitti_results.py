@@ -4,26 +4,36 @@ Inputs
     ``PRED/label_2/<id>.txt``: one row per predicted vehicle in the KITTI result format (16
     fields, the last the score). Every frame with a prediction file is evaluated (an empty file
     means "no vehicle found"), as the devkit evaluates the frames it finds results for.
-    ``GT/label_2/<id>.txt`` (or ``GT/training/label_2``): the reference labels; ``GT/calib`` is
-    optional (it gives the rig for the camera centre and the depth sigma of the distance bins);
-    ``GT/velodyne/<id>.bin`` and ``PRED/mesh/<id>_<row>.{obj,ply,off,stl}`` (the fitted mesh of
-    prediction row ``row``, 0-based, in its vehicle frame V: x forward, y left, z up, origin at
-    the bottom centre) are needed only for the Velodyne RMSE.
+    ``GT/label_2/<id>.txt`` (or ``GT/training/label_2``): the reference labels. Optional:
+
+    - ``GT/calib/<id>.txt``: the rig (the left camera centre for the viewing rays, and the depth
+      sigma of the distance bins; without it the camera-0 origin is used and sigma is None);
+    - ``GT/velodyne/<id>.bin`` and ``PRED/mesh/<id>_<row>.{obj,ply,off,stl}``, the fitted mesh
+      of prediction row ``row`` (0-based) in its vehicle frame V (x forward, y left, z up,
+      origin at the bottom centre): the Velodyne RMSE (``velodyne=True``);
+    - ``GT/vehicles/<id>.json`` (written by ``vehrecon synth``: entries with ``label_row``,
+      ``type`` and ``keypoints_v``) and ``PRED/vehicles/<id>.json`` (entries with ``row``, or
+      listed in label-row order, carrying ``type_distribution`` {type name: probability} and
+      ``keypoints_v`` (K, 3) in V): type top-1/2/3 accuracy and the keypoint RMSE. Type names
+      are compared case-insensitively; keypoints correspond by index.
 
 Which vehicles count
     AP / AOS / OS: the devkit's rules for class *Car* (:mod:`vehrecon_jax.eval.detection`).
-    Pose and shape metrics: per frame, predictions of type Car or Van are matched one-to-one to
-    reference Cars and Vans by 2D IoU (:func:`vehrecon_jax.eval.matching.match_by_iou`, IoU >=
-    ``match_iou``); at each difficulty, the pairs whose reference is a *Car* within the level
-    are evaluated, so vans are ignored as the devkit ignores them (a prediction on a van is
-    absorbed by it instead of being matched to a neighbouring car). ``recall`` is the percentage
-    of the level's reference cars that have a partner, ``n`` the number of evaluated pairs, and
-    every percentage of the pose table is taken over those ``n`` pairs.
+    Pose and shape metrics: per frame, predictions of the vehicle types Car, Van and Truck are
+    matched one-to-one to references of those types by 2D IoU
+    (:func:`vehrecon_jax.eval.matching.match_by_iou`, IoU >= ``match_iou``); at each difficulty,
+    the pairs whose reference is of an evaluated type (``pose_types``, by default Car only, as
+    KITTI) and within the level are evaluated. A prediction on a van is thus absorbed by the
+    van instead of being matched to a neighbouring car, and vans are ignored by default as the
+    devkit ignores them. ``recall`` is the percentage of the level's references of the evaluated
+    types that have a partner, ``n`` the number of evaluated pairs, and every percentage of the
+    pose table is taken over those ``n`` pairs.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -43,11 +53,20 @@ from vehrecon_jax.eval.pose import (
     pose_summary,
     position_errors,
 )
-from vehrecon_jax.eval.shape import dimension_errors, rmse_summary, velodyne_surface_rmse
+from vehrecon_jax.eval.shape import (
+    dimension_errors,
+    keypoint_rms,
+    keypoint_rmse,
+    rmse_summary,
+    velodyne_surface_rmse,
+)
+from vehrecon_jax.eval.vehicle_type import reference_rank
 from vehrecon_jax.geometry.camera import SIGMA_DISPARITY_PX
 
-#: Types that take part in the pose matching (case-insensitive); only Cars are evaluated.
-MATCH_TYPES = ("car", "van")
+#: Vehicle types that take part in the pose matching (case-insensitive).
+MATCH_TYPES = ("car", "van", "truck")
+#: Reference types whose pose is evaluated by default (KITTI's class).
+DEFAULT_POSE_TYPES = ("car",)
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl")
 
 
@@ -61,6 +80,31 @@ class FramePair:
     calib: Calibration | None
     velodyne_path: Path | None
     mesh_dir: Path | None
+    prediction_extras: dict = dataclasses.field(default_factory=dict)  # row -> entry
+    reference_extras: dict = dataclasses.field(default_factory=dict)  # label row -> entry
+    prediction_extras_path: Path | None = None
+
+
+def read_vehicle_extras(path: Path, reference: bool) -> dict[int, dict]:
+    """Per-vehicle extras of a frame, by label row (see the module docstring)."""
+    try:
+        document = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(path, f"not a readable JSON file ({exc})") from None
+    entries = document.get("vehicles") if isinstance(document, dict) else document
+    if not isinstance(entries, list):
+        raise InputError(path, "expected a list of vehicles (or an object with 'vehicles')")
+    extras: dict[int, dict] = {}
+    for position, entry in enumerate(entries):
+        if not isinstance(entry, dict):
+            raise InputError(path, f"vehicle {position} is not an object")
+        row = entry.get("label_row") if reference else entry.get("row", position)
+        if row is None:
+            continue  # a rendered vehicle too hidden to get a label row
+        if not isinstance(row, int) or row < 0:
+            raise InputError(path, f"vehicle {position}: row must be a non-negative integer")
+        extras[row] = entry
+    return extras
 
 
 def resolve_label_root(root: str | Path) -> Path:
@@ -96,6 +140,8 @@ def load_pairs(pred_dir: str | Path, gt_root: str | Path) -> list[FramePair]:
         calib_path = gt_dir / "calib" / f"{frame_id}.txt"
         velodyne_path = gt_dir / "velodyne" / f"{frame_id}.bin"
         mesh_dir = pred_dir / "mesh"
+        pred_extras_path = pred_dir / "vehicles" / f"{frame_id}.json"
+        ref_extras_path = gt_dir / "vehicles" / f"{frame_id}.json"
         pairs.append(
             FramePair(
                 frame_id=frame_id,
@@ -104,6 +150,13 @@ def load_pairs(pred_dir: str | Path, gt_root: str | Path) -> list[FramePair]:
                 calib=read_calib(calib_path) if calib_path.is_file() else None,
                 velodyne_path=velodyne_path if velodyne_path.is_file() else None,
                 mesh_dir=mesh_dir if mesh_dir.is_dir() else None,
+                prediction_extras=read_vehicle_extras(pred_extras_path, reference=False)
+                if pred_extras_path.is_file()
+                else {},
+                reference_extras=read_vehicle_extras(ref_extras_path, reference=True)
+                if ref_extras_path.is_file()
+                else {},
+                prediction_extras_path=pred_extras_path,
             )
         )
     return pairs
@@ -142,10 +195,42 @@ class _MatchedVehicles:
     pred_dimensions: list = dataclasses.field(default_factory=list)
     ref_dimensions: list = dataclasses.field(default_factory=list)
     velodyne_rmse: list = dataclasses.field(default_factory=list)
+    type_rank: list = dataclasses.field(default_factory=list)  # None where not available
+    keypoint_rms: list = dataclasses.field(default_factory=list)  # NaN where not available
 
 
-def _is_car(label: Label) -> bool:
-    return label.type.lower() == "car"
+def _type_rank(pred_extra: dict | None, ref_extra: dict | None, where: Path | None) -> int | None:
+    """Rank of the reference type in the predicted distribution (0 = top), or None."""
+    if not pred_extra or not ref_extra:
+        return None
+    distribution, reference = pred_extra.get("type_distribution"), ref_extra.get("type")
+    if distribution is None or reference is None:
+        return None
+    if not isinstance(distribution, dict) or not distribution:
+        raise InputError(where, "type_distribution must be a non-empty {name: probability}")
+    names = [str(name).lower() for name in distribution]
+    if str(reference).lower() not in names:
+        return None  # a reference type the model does not know: left out of type_n
+    scores = np.array([[float(v) for v in distribution.values()]])
+    return int(reference_rank(scores, [names.index(str(reference).lower())])[0])
+
+
+def _keypoint_rms(pred_extra: dict | None, ref_extra: dict | None, where: Path | None) -> float:
+    if not pred_extra or not ref_extra:
+        return float("nan")
+    pred, ref = pred_extra.get("keypoints_v"), ref_extra.get("keypoints_v")
+    if pred is None or ref is None:
+        return float("nan")
+    pred, ref = np.asarray(pred, dtype=np.float64), np.asarray(ref, dtype=np.float64)
+    if pred.shape != ref.shape or pred.ndim != 2 or pred.shape[1] != 3:
+        raise InputError(
+            where, f"keypoints_v {pred.shape} do not correspond to the reference's {ref.shape}"
+        )
+    return float(keypoint_rms(pred[None], ref[None])[0])
+
+
+def _of_type(label: Label, types: Sequence[str]) -> bool:
+    return label.type.lower() in types
 
 
 def evaluate_pairs(
@@ -154,18 +239,23 @@ def evaluate_pairs(
     velodyne: bool = False,
     box_margin_m: float = 0.0,
     sigma_disparity_px: float = SIGMA_DISPARITY_PX,
+    pose_types: Sequence[str] = DEFAULT_POSE_TYPES,
 ) -> dict:
     """Every metric, one summary per difficulty (module docstring); JSON-ready."""
+    pose_types = tuple(t.lower() for t in pose_types)
+    unknown = set(pose_types) - set(MATCH_TYPES)
+    if unknown:
+        raise ValueError(f"pose types must be among {', '.join(MATCH_TYPES)}; got {unknown}")
     matched = _MatchedVehicles()
     n_ref = {d: 0 for d in DIFFICULTIES}
     rig = next((pair.calib.rig for pair in pairs if pair.calib is not None), None)
     for pair in pairs:
         for label in pair.references:
-            if _is_car(label):
+            if _of_type(label, pose_types):
                 for d in DIFFICULTIES:
                     n_ref[d] += within_level(label.truncated, label.occluded, label.bbox, d)
-        pred_rows = [i for i, p in enumerate(pair.predictions) if p.type.lower() in MATCH_TYPES]
-        ref_rows = [i for i, r in enumerate(pair.references) if r.type.lower() in MATCH_TYPES]
+        pred_rows = [i for i, p in enumerate(pair.predictions) if _of_type(p, MATCH_TYPES)]
+        ref_rows = [i for i, r in enumerate(pair.references) if _of_type(r, MATCH_TYPES)]
         matches = match_by_iou(
             np.array([pair.predictions[i].bbox for i in pred_rows]).reshape(-1, 4),
             np.array([pair.references[i].bbox for i in ref_rows]).reshape(-1, 4),
@@ -174,7 +264,7 @@ def evaluate_pairs(
         matches = [
             (pred_rows[p], ref_rows[r])
             for p, r, _ in matches
-            if _is_car(pair.references[ref_rows[r]])
+            if _of_type(pair.references[ref_rows[r]], pose_types)
         ]
         if not matches:
             continue
@@ -200,6 +290,11 @@ def evaluate_pairs(
         matched.velodyne_rmse.extend(
             _velodyne_rmse(pair, matches, box_margin_m) if velodyne else [None] * len(matches)
         )
+        for p, r in matches:
+            pred_extra, ref_extra = pair.prediction_extras.get(p), pair.reference_extras.get(r)
+            where = pair.prediction_extras_path
+            matched.type_rank.append(_type_rank(pred_extra, ref_extra, where))
+            matched.keypoint_rms.append(_keypoint_rms(pred_extra, ref_extra, where))
     frames_detections = [FrameObjects.from_labels(pair.predictions) for pair in pairs]
     frames_references = [FrameObjects.from_labels(pair.references) for pair in pairs]
     results: dict = {}
@@ -221,6 +316,15 @@ def evaluate_pairs(
         summary["velodyne_rmse_median_m"] = rmse["median_m"]
         summary["velodyne_rmse_mean_m"] = rmse["mean_m"]
         summary["velodyne_n"] = rmse["n"]
+        ranks = np.array(
+            [v for v, k in zip(matched.type_rank, keep, strict=True) if k and v is not None]
+        )
+        for k in (1, 2, 3):
+            summary[f"type_top{k}"] = None if ranks.size == 0 else 100.0 * float(np.mean(ranks < k))
+        summary["type_n"] = int(ranks.size)
+        keypoint_values = pick(matched.keypoint_rms)
+        summary["keypoint_rmse_m"] = keypoint_rmse(keypoint_values)
+        summary["keypoint_n"] = int(np.count_nonzero(np.isfinite(keypoint_values)))
         detection = evaluate_detection(frames_references, frames_detections, d)
         summary["ap"] = detection.ap
         summary["aos"] = detection.aos
@@ -237,7 +341,7 @@ def evaluate_pairs(
         "frames": len(pairs),
         "match_iou": match_iou,
         "match_types": list(MATCH_TYPES),
-        "evaluated_type": "Car",
+        "pose_types": list(pose_types),
         "position_error": "Euclidean error of label locations in the camera x-z plane",
         "heading_error": "|wrap(rotation_y_pred - rotation_y_ref)| in degrees",
         "detection": "KITTI devkit 2D AP/AOS, class Car, IoU > 0.7, 40 recall positions",
@@ -245,7 +349,7 @@ def evaluate_pairs(
         "rig_for_depth_sigma": None if rig is None else {"fx": rig.fx, "baseline_m": rig.baseline},
         "velodyne": velodyne,
         "box_margin_m": box_margin_m,
-        "percentages": "t*, theta*, recall, ap, aos, os are percent",
+        "percentages": "t*, theta*, recall, type_top*, ap, aos, os are percent",
     }
     return results
 

@@ -2,8 +2,9 @@
 
 ``pose_table`` follows Tab. "PoseResults" (plus recall and the devkit's AP / AOS / OS),
 ``lateral_longitudinal_table`` Tab. "EvalLongLat", ``distance_table`` Tab. "ResultsDistance"
-and ``shape_table`` the dimension and Velodyne parts of Tab. "EvalShapeKITTI". Missing values
-(empty samples) print as ``-``.
+and ``shape_table`` Tabs. "EvalShapeKITTI" / "EvalShapeIcsens" (dimensions, Velodyne RMSE,
+keypoint RMSE) with the type accuracy of Tab. "CategoryClassResults". Missing values (empty
+samples) print as ``-``.
 """
 
 from __future__ import annotations
@@ -86,15 +87,21 @@ def distance_table(results: dict) -> str:
 
 def shape_table(results: dict) -> str:
     keys = [
-        ("dim_length_m", "length [m]"),
-        ("dim_width_m", "width [m]"),
-        ("dim_height_m", "height [m]"),
-        ("velodyne_rmse_median_m", "Velodyne median [m]"),
-        ("velodyne_rmse_mean_m", "Velodyne mean [m]"),
-        ("velodyne_n", "Velodyne n"),
+        ("dim_length_m", "length [m]", 2),
+        ("dim_width_m", "width [m]", 2),
+        ("dim_height_m", "height [m]", 2),
+        ("velodyne_rmse_median_m", "Velodyne median [m]", 2),
+        ("velodyne_rmse_mean_m", "Velodyne mean [m]", 2),
+        ("velodyne_n", "Velodyne n", 0),
+        ("keypoint_rmse_m", "ε_rms^K [m]", 2),
+        ("keypoint_n", "keypoint n", 0),
+        ("type_top1", "type top-1 %", 1),
+        ("type_top2", "top-2 %", 1),
+        ("type_top3", "top-3 %", 1),
+        ("type_n", "type n", 0),
     ]
-    header = ["", *[title for _, title in keys]]
-    rows = [[d, *[_fmt(results[d].get(k), 2) for k, _ in keys]] for d in DIFFICULTIES]
+    header = ["", *[title for _, title, _ in keys]]
+    rows = [[d, *[_fmt(results[d].get(k), digits) for k, _, digits in keys]] for d in DIFFICULTIES]
     return _table(header, rows)
 
 
@@ -109,7 +116,7 @@ def markdown_report(results: dict) -> str:
                 lateral_longitudinal_table(results),
                 "### By distance (Tab. ResultsDistance)",
                 distance_table(results),
-                "### Shape (Tab. EvalShapeKITTI)",
+                "### Shape and type (Tabs. EvalShapeKITTI, EvalShapeIcsens, CategoryClassResults)",
                 shape_table(results),
             ]
         )
