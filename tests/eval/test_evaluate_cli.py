@@ -34,12 +34,14 @@ from vehrecon_jax.cli import main
 from vehrecon_jax.data.kitti import (
     Calibration,
     Label,
+    read_calib,
     read_labels,
+    read_velodyne,
     write_calib,
     write_labels,
     write_velodyne,
 )
-from vehrecon_jax.eval.shape import box_to_camera
+from vehrecon_jax.eval.shape import box_to_camera, velodyne_surface_rmse
 from vehrecon_jax.geometry.label_pose import alpha_from_rotation_y, wrap_angle_np
 
 FX, CX, CY, BASELINE, OFFSET_X = 721.5377, 609.5593, 172.854, 0.54, 0.06
@@ -317,3 +319,73 @@ def test_prediction_folder_without_labels_is_an_input_error(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     assert run_cli(gt_root, tmp_path / "empty", tmp_path / "eval.json") == 2
     assert "label_2" in capsys.readouterr().err
+
+
+def test_real_kitti_frames(shared_data, tmp_path):
+    """The three KITTI training frames in ../shared (Pedestrian, Truck, Cyclist, Misc, DontCare
+    rows, sentinels, real calib and Velodyne): predictions are the reference rows moved 0.3 m
+    to the right, each with its reference box as the fitted mesh.
+    """
+    root = shared_data / "kitti" / "object_vis" / "training"
+    if not (root / "label_2").is_dir():
+        pytest.skip(f"needs {root}/label_2")
+    pred_dir = tmp_path / "pred"
+    for path in sorted((root / "label_2").glob("*.txt")):
+        rows = []
+        for row, ref in enumerate(read_labels(path)):
+            x, y, z = ref.location
+            moved = ref.location if ref.type == "DontCare" else (x + 0.3, y, z)
+            rows.append(
+                Label(
+                    ref.type,
+                    ref.truncated,
+                    ref.occluded,
+                    ref.alpha,
+                    ref.bbox,
+                    ref.dimensions,
+                    moved,
+                    ref.rotation_y,
+                    1.0,
+                )
+            )
+            if ref.type in ("Car", "Van", "Truck"):
+                h, w, length = ref.dimensions
+                mesh = trimesh.creation.box(extents=(length, w, h))
+                # the reference box seen from the moved pose: centre R (ref - pred) in V
+                c, s = math.cos(ref.rotation_y), math.sin(ref.rotation_y)
+                mesh.apply_translation((-0.3 * c, -0.3 * s, h / 2))
+                (pred_dir / "mesh").mkdir(parents=True, exist_ok=True)
+                mesh.export(str(pred_dir / "mesh" / f"{path.stem}_{row}.obj"))
+        write_labels(pred_dir / "label_2" / path.name, rows)
+    out = tmp_path / "eval.json"
+    assert run_cli(root, pred_dir, out, "--velodyne") == 0
+    results = json.loads(out.read_text())
+    # one car is moderate (33 px high, 34 m away); the other (22 px) is in no level
+    moderate = results["moderate"]
+    assert (moderate["n_gt"], moderate["n"]) == (1, 1)
+    assert (moderate["t25"], moderate["t50"], moderate["theta5"]) == (0.0, 100.0, 100.0)
+    assert moderate["median_t_m"] == pytest.approx(0.3, abs=1e-9)
+    assert moderate["median_theta_deg"] == 0.0
+    assert moderate["velodyne_n"] == 1
+    # the mesh is the reference box wherever the estimate puts its frame, so the RMSE is that of
+    # the laser points to the reference box itself
+    ref = read_labels(root / "label_2" / "000002.txt")[-1]
+    calib = read_calib(root / "calib" / "000002.txt")
+    points = calib.velodyne_to_cam0(read_velodyne(root / "velodyne" / "000002.bin"))
+    h, w, length = ref.dimensions
+    box = trimesh.creation.box(extents=(length, w, h))
+    box.apply_translation((0.0, 0.0, h / 2))
+    expected, n_points = velodyne_surface_rmse(
+        points,
+        ref.location,
+        ref.rotation_y,
+        ref.dimensions,
+        ref.location,
+        ref.rotation_y,
+        box.vertices,
+        box.faces,
+    )
+    assert n_points > 20
+    assert moderate["velodyne_rmse_median_m"] == pytest.approx(expected, abs=1e-5)
+    assert results["easy"]["n_gt"] == 0 and results["easy"]["t25"] is None
+    assert results["settings"]["rig_for_depth_sigma"]["fx"] == pytest.approx(707.0493)
