@@ -28,7 +28,9 @@ numbers are comparable with the leaderboard and with the paper's Tab. "Compariso
 Two consequences of the devkit's sampling are kept on purpose: the i-th threshold stands for
 recall ``i/40`` only when there are at least about 40 counted objects (with fewer, every TP
 advances one step of 1/40), and a perfect detector of exactly 40 objects leaves ``precision[40]``
-unreached (AP 97.5). The devkit skips AOS when any detection has ``alpha == -10``; here
+unreached (AP 97.5); a single object can never raise AP above 0, since its one threshold is
+recall position 0. The devkit evaluates a class only when it was detected at least once; here a
+class without detections gets AP 0. It skips AOS when any detection has ``alpha == -10``; here
 :func:`evaluate_detection` returns ``aos = None`` then. Where the devkit would divide 0 by 0
 (no TP nor FP at a threshold) the precision is taken as 0.
 

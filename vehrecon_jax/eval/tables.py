@@ -58,6 +58,36 @@ def pose_table(results: dict, label: str = "") -> str:
     return _table(header, rows)
 
 
+def variants_pose_table(results_by_variant: dict[str, dict]) -> str:
+    """Tab. "PoseResults" proper: per difficulty one row per variant (in the dict's order)."""
+    header = ["", "variant", *[title for _, title, _ in POSE_COLUMNS]]
+    rows = [
+        [d, variant, *[_fmt(results[d].get(key), digits) for key, _, digits in POSE_COLUMNS]]
+        for d in DIFFICULTIES
+        for variant, results in results_by_variant.items()
+    ]
+    return _table(header, rows)
+
+
+def flat_rows(results_by_variant: dict[str, dict]) -> list[dict]:
+    """One dict per (variant, difficulty) with every scalar of the summary (for CSV files);
+    distance bins become ``<bin>_<key>`` columns.
+    """
+    rows = []
+    for variant, results in results_by_variant.items():
+        for d in DIFFICULTIES:
+            row = {"variant": variant, "difficulty": d}
+            for key, value in results[d].items():
+                if key == "by_distance":
+                    for entry in value:
+                        for bin_key in ("n", "median_t_m", "median_theta_deg"):
+                            row[f"{entry['bin']}_{bin_key}"] = entry[bin_key]
+                elif not isinstance(value, list | dict):
+                    row[key] = value
+            rows.append(row)
+    return rows
+
+
 def lateral_longitudinal_table(results: dict) -> str:
     keys = ["t25_lat", "t50_lat", "t75_lat", "t25_lon", "t50_lon", "t75_lon"]
     header = ["%", *keys]
