@@ -153,3 +153,22 @@ def test_distance_bins_without_rig_or_vehicles():
     rows = distance_bin_summary([], [], [], None)
     assert all(r["n"] == 0 and r["median_t_m"] is None for r in rows)
     assert all(r["sigma_x_m"] == [None, None] for r in rows)
+
+
+@given(st.floats(-5.0, 5.0), st.floats(0.0, 2 * math.pi), st.floats(0.05, 2.0))
+def test_camera_xz_error_vs_the_road_plane_within_half_a_percent_at_5_degrees(
+    tilt_deg, angle, size
+):
+    """The documented choice: on a road tilted by up to 5 degrees (boxes standing on it), the
+    error in the camera x-z plane differs from the in-plane error by under 0.4 % (1 - cos 5).
+    """
+    tilt = math.radians(tilt_deg)
+    up = np.array([0.0, -math.cos(tilt), math.sin(tilt)])
+    slope = np.array([0.0, math.sin(tilt), math.cos(tilt)])  # in the plane, forward
+    side = np.array([1.0, 0.0, 0.0])
+    ref = np.array([[1.0, 1.65, 0.0]]) + 12.0 * slope
+    pred = ref + size * (math.cos(angle) * slope + math.sin(angle) * side)
+    in_plane = position_errors(pred, ref, up=up).euclidean[0]
+    camera_xz = position_errors(pred, ref).euclidean[0]
+    assert in_plane == pytest.approx(size)
+    assert abs(camera_xz - in_plane) <= (1 - math.cos(math.radians(5.0))) * in_plane + 1e-12

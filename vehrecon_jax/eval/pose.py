@@ -8,10 +8,9 @@ Position error on the ground plane
     (``DEFAULT_UP``), i.e. the error of the label locations in the camera's x-z plane. We chose
     it over a plane fitted through the reference box bottoms because it needs no fit (a frame
     may hold a single car) and it is the same for every method; KITTI's camera is mounted level
-    with the road to within a few degrees, where the two differ by a factor of ``cos(tilt)``
-    (under 0.5 % for 5 degrees) on the in-plane part and the height difference of the
-    two boxes, which the state cannot represent, is dropped in both. Pass another ``up`` for a
-    known plane.
+    with the road to within a few degrees, where the two differ by at most a factor of
+    ``cos(tilt)`` (0.4 % at 5 degrees, tested), and the height difference of the two boxes,
+    which the state cannot represent, is dropped in both. Pass another ``up`` for a known plane.
 
 Heading error
     ``d_theta = |wrap(theta_pred - theta_ref)|`` in [0, 180] degrees, wrapped at +-180 degrees
