@@ -21,6 +21,7 @@ COMMANDS = (
     "learn_asm",
     "synth",
     "train_cnn",
+    "eval_cnn",
     "reconstruct",
     "evaluate",
     "bench",

@@ -1,0 +1,161 @@
+"""Batched CNN inference for the detections of one stereo frame (paper, "Multi-branch CNN").
+
+All detections of a frame are cropped from the left image by their left boxes and from the right
+image by their right boxes (bilinear resize to the network's crop size,
+:mod:`vehrecon_jax.cnn.crops`)
+and run through the network as one batch (padded to a power of two, so a frame with a different
+number of vehicles reuses a compiled size). As in the paper, the keypoint and wireframe heatmaps
+are taken from both crops, the viewpoint and type distributions from the left crop.
+
+The result per detection is the CNN part of :class:`vehrecon_jax.energy.observation.Observation`:
+heatmaps ``(2, C_A, h, w)`` / ``(2, 4, h, w)`` in crop coordinates together with the crop-to-image
+map (``heatmap_boxes``: the box each image's heatmaps cover uniformly, plus the equivalent affine
+matrices), the viewpoint distribution over the finest bins, the most likely viewpoint and the type
+distribution. ``heatmap_size`` < crop size average-pools the heatmaps (the energies sample them at
+``EnergyConfig.heatmap_size``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import lru_cache
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vehrecon_jax.cnn.checkpoint import load_weights
+from vehrecon_jax.cnn.crops import crop_affine, crop_and_resize
+from vehrecon_jax.cnn.model import Architecture, MultiBranchCNN
+from vehrecon_jax.errors import InputError
+
+
+@dataclasses.dataclass
+class CNNPrediction:
+    """CNN outputs for one detection (NumPy, float32).
+
+    keypoint_heatmaps: (2, C_A, h, w) in [0, 1]; [0] left crop, [1] right crop.
+    wireframe_heatmaps: (2, 4, h, w) in [0, 1]; front, back, left, right.
+    heatmap_boxes: (2, 4) the image box each image's heatmaps cover (the detection boxes).
+    crop_to_image: (2, 2, 3) affine maps heatmap pixel (x, y, 1) -> image (u, v).
+    viewpoint_probs: (n_bins,) Pi_vartheta over the finest viewpoint bins (sums to 1).
+    viewpoint_mode: most likely viewpoint, radians in [0, 2 pi).
+    type_probs: (T,) Pi_T.
+    """
+
+    keypoint_heatmaps: np.ndarray
+    wireframe_heatmaps: np.ndarray
+    heatmap_boxes: np.ndarray
+    crop_to_image: np.ndarray
+    viewpoint_probs: np.ndarray
+    viewpoint_mode: float
+    type_probs: np.ndarray
+
+
+@lru_cache(maxsize=8)
+def _forward(arch: Architecture):
+    model = MultiBranchCNN(arch)
+
+    @jax.jit
+    def run(variables, images):
+        out = model.apply(variables, images, train=False)
+        return out.heatmaps, out.viewpoint_probs, out.type_probs
+
+    return run
+
+
+def _pool(maps: np.ndarray, size: int) -> np.ndarray:
+    """(N, S, S, C) -> (N, size, size, C) by block averaging (S a multiple of size)."""
+    n, s, _, c = maps.shape
+    if size == s:
+        return maps
+    if s % size:
+        raise ValueError(f"heatmap_size {size} must divide the crop size {s}")
+    k = s // size
+    return maps.reshape(n, size, k, size, k, c).mean(axis=(2, 4))
+
+
+class CNNPredictor:
+    """A loaded network: ``predict(left, right, boxes_left, boxes_right)``."""
+
+    def __init__(
+        self, arch: Architecture, variables: dict, input_size: int, meta: dict | None = None
+    ):
+        self.arch, self.input_size = arch, int(input_size)
+        self.variables = {"params": variables["params"], "batch_stats": variables["batch_stats"]}
+        self.meta = meta or {}
+        self._run = _forward(arch)
+
+    @classmethod
+    def from_weights(cls, path) -> CNNPredictor:
+        arch, variables, meta = load_weights(path)
+        return cls(arch, variables, int(meta.get("input_size", 224)), meta)
+
+    @property
+    def type_names(self) -> tuple[str, ...]:
+        return tuple(self.meta.get("type_names", ()))
+
+    def run_crops(self, crops: np.ndarray):
+        """(N, S, S, 3) float crops in [0, 1] -> heatmaps (N,S,S,C_A+4), viewpoint, type probs."""
+        n = len(crops)
+        padded = 1 << max(int(np.ceil(np.log2(max(n, 1)))), 0)
+        batch = np.zeros((padded, self.input_size, self.input_size, 3), np.float32)
+        batch[:n] = crops
+        heat, vp, ty = self._run(self.variables, jnp.asarray(batch))
+        return np.asarray(heat[:n]), np.asarray(vp[:n]), np.asarray(ty[:n])
+
+    def crops(self, image: np.ndarray, boxes) -> np.ndarray:
+        image = np.asarray(image)
+        if image.ndim != 3 or image.shape[2] != 3:
+            raise InputError("cnn", f"expected an (H, W, 3) RGB image, got shape {image.shape}")
+        scale = 255.0 if image.dtype == np.uint8 else 1.0
+        return (
+            np.stack(
+                [
+                    crop_and_resize(image.astype(np.float32), b, self.input_size) / scale
+                    for b in boxes
+                ]
+            )
+            if len(boxes)
+            else np.zeros((0, self.input_size, self.input_size, 3), np.float32)
+        )
+
+    def predict(
+        self, image_left, image_right, boxes_left, boxes_right, heatmap_size: int | None = None
+    ) -> list[CNNPrediction]:
+        """Predictions for D detections; images (H, W, 3) RGB, uint8 or [0, 1]; boxes (D, 4)."""
+        boxes_left = np.asarray(boxes_left, dtype=np.float64).reshape(-1, 4)
+        boxes_right = np.asarray(boxes_right, dtype=np.float64).reshape(-1, 4)
+        if len(boxes_left) != len(boxes_right):
+            raise InputError("cnn", "need one right box per left box")
+        for box in np.concatenate([boxes_left, boxes_right]):
+            if not (box[2] > box[0] and box[3] > box[1]):
+                raise InputError("cnn", f"empty detection box {box}")
+        d = len(boxes_left)
+        if d == 0:
+            return []
+        crops = np.concatenate(
+            [self.crops(image_left, boxes_left), self.crops(image_right, boxes_right)]
+        )
+        heat, vp, ty = self.run_crops(crops)
+        size = heatmap_size or self.input_size
+        heat = _pool(heat, size)
+        heat = np.moveaxis(heat, -1, 1)  # (2D, C, h, w)
+        c_a = self.arch.n_keypoints
+        vp_modes = (np.argmax(vp, axis=-1) + 0.5) * (2 * np.pi / vp.shape[-1])
+        out = []
+        for i in range(d):
+            boxes = np.stack([boxes_left[i], boxes_right[i]])
+            pair = np.stack([heat[i], heat[d + i]])
+            out.append(
+                CNNPrediction(
+                    keypoint_heatmaps=pair[:, :c_a].astype(np.float32),
+                    wireframe_heatmaps=pair[:, c_a:].astype(np.float32),
+                    heatmap_boxes=boxes,
+                    crop_to_image=np.stack([crop_affine(b, size) for b in boxes]),
+                    viewpoint_probs=vp[i].astype(np.float32),
+                    viewpoint_mode=float(vp_modes[i]),
+                    type_probs=ty[i].astype(np.float32),
+                )
+            )
+        return out

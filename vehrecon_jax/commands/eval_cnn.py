@@ -1,0 +1,81 @@
+"""``vehrecon eval-cnn``: validation figures of trained CNN weights on rendered held-out crops.
+
+Renders ``--n-val`` crops of the held-out template vehicle set the weights were validated on
+(``val_template_seed`` in their ``cnn.json``, or ``--template-seed``) at the weights' crop
+size, runs the network and reports (:mod:`vehrecon_jax.cnn.metrics`) ``keypoint_pck_0_1``,
+``viewpoint_acc_22_5``, ``viewpoint_acc_45``, ``type_top1``, ``type_top2``, ``type_top3`` and
+``n_crops``; printed and written to ``--json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from vehrecon_jax.errors import InputError
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "eval-cnn",
+        help="validation figures of CNN weights on rendered held-out crops",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--weights", type=Path, required=True, help="weights folder (cnn.json)")
+    parser.add_argument("--json", type=Path, required=True, help="output JSON file")
+    parser.add_argument("--n-val", type=int, help="crops to render (default: as in training)")
+    parser.add_argument("--template-seed", type=int, help="template vehicle set to render")
+    parser.add_argument("--seed", type=int, default=10_000, help="rendering seed")
+    parser.add_argument("--batch-size", type=int, default=32)
+    parser.add_argument("--quiet", action="store_true")
+    parser.set_defaults(run=run)
+
+
+def evaluate_predictor(predictor, data: dict, batch_size: int) -> dict:
+    """Figures of :class:`~vehrecon_jax.cnn.metrics.Accumulator` over a rendered data set."""
+    from vehrecon_jax.cnn.metrics import Accumulator
+
+    acc = Accumulator()
+    n = len(data["images"])
+    for start in range(0, n, batch_size):
+        raw = {k: v[start : start + batch_size] for k, v in data.items()}
+        heat, vp, types = predictor.run_crops(raw["images"].astype(np.float32) / 255.0)
+        mode = (np.argmax(vp, axis=-1) + 0.5) * (2 * np.pi / vp.shape[-1])
+        acc.add(heat, mode, types, raw)
+    return acc.result()
+
+
+def run(args: argparse.Namespace) -> int:
+    from vehrecon_jax.cnn.infer import CNNPredictor
+    from vehrecon_jax.cnn.training_data import RenderSettings, render_dataset, template_vehicles
+    from vehrecon_jax.data.atomic import atomic_write_text
+
+    predictor = CNNPredictor.from_weights(args.weights)
+    cfg = predictor.meta.get("cnn_config", {})
+    n_val = args.n_val if args.n_val is not None else int(cfg.get("n_val", 300))
+    if n_val <= 0:
+        raise InputError("--n-val", f"must be positive, got {n_val}")
+    seed = (
+        args.template_seed
+        if args.template_seed is not None
+        else int(cfg.get("val_template_seed", 1))
+    )
+    settings = RenderSettings(
+        crop_size=predictor.input_size,
+        keypoint_sigma=float(cfg.get("keypoint_sigma", 0.02)),
+        wireframe_sigma=float(cfg.get("wireframe_sigma", 0.012)),
+    )
+    points, types, names = template_vehicles(seed)
+    if predictor.type_names and tuple(predictor.type_names) != tuple(names):
+        raise InputError(args.weights, f"weights' types {predictor.type_names} differ from {names}")
+    data = render_dataset(points, types, n_val, args.seed, settings, progress=not args.quiet)
+    figures = evaluate_predictor(predictor, data, args.batch_size)
+    figures.update(weights=str(args.weights), template_seed=seed, render_seed=args.seed)
+    text = json.dumps(figures, indent=2, sort_keys=True)
+    print(text)
+    atomic_write_text(args.json, text + "\n")
+    return 0

@@ -1,0 +1,193 @@
+"""``vehrecon train-cnn``: render training and validation crops and train the multi-branch CNN.
+
+Training crops are rendered from one set of template vehicles (``[cnn].train_template_seed``),
+validation crops from a held-out set (``[cnn].val_template_seed``); see
+:mod:`vehrecon_jax.cnn.training_data`. The rendered crops are cached in ``OUT/data`` and the
+training state in ``OUT``, so an interrupted run continues with the same command. The weights
+(``OUT/weights.msgpack`` last epoch, ``OUT/best/`` best validation loss) carry their configuration
+in ``cnn.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from vehrecon_jax.errors import InputError
+
+log = logging.getLogger(__name__)
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "train-cnn",
+        help="train the multi-branch CNN on rendered crops",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--config", type=Path, help="TOML config ([cnn] section is used)")
+    parser.add_argument("--width", choices=("narrow", "vgg19"), help="override [cnn].width")
+    parser.add_argument("--input-size", type=int, help="crop size (multiple of 16)")
+    parser.add_argument("--epochs", type=int)
+    parser.add_argument("--batch-size", type=int)
+    parser.add_argument("--learning-rate", type=float)
+    parser.add_argument("--n-train", type=int, help="rendered training crops")
+    parser.add_argument("--n-val", type=int, help="rendered validation crops")
+    parser.add_argument("--time-limit-min", type=float, help="stop after this many minutes")
+    parser.add_argument(
+        "--init-vgg19",
+        type=Path,
+        help="Keras .h5 or torchvision .pth VGG19 "
+        "weights for the input branch (implies --width vgg19, frozen branch)",
+    )
+    parser.add_argument("--no-resume", action="store_true", help="start afresh")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.set_defaults(run=run)
+
+
+def _cnn_config(args):
+    from vehrecon_jax.config import load_config
+
+    overrides = {}
+    for name, key in (
+        ("width", "width"),
+        ("input_size", "input_size"),
+        ("epochs", "epochs"),
+        ("batch_size", "batch_size"),
+        ("learning_rate", "learning_rate"),
+        ("n_train", "n_train"),
+        ("n_val", "n_val"),
+    ):
+        value = getattr(args, name)
+        if value is not None:
+            overrides[key] = value
+    if args.init_vgg19 is not None:
+        overrides.update(width="vgg19", freeze_input_branch=True)
+    config = load_config(args.config, {"cnn": overrides} if overrides else None)
+    return config
+
+
+def cached_dataset(path: Path, render, progress: bool) -> dict[str, np.ndarray]:
+    """Loads ``path`` (npz) if present, else renders and stores it."""
+    if path.is_file():
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}
+    data = render(progress)
+    from vehrecon_jax.data.atomic import atomic_open
+
+    with atomic_open(path, "wb") as handle:
+        np.savez(handle, **data)
+    return data
+
+
+def datasets(cfg, out: Path, progress: bool):
+    from vehrecon_jax.cnn.training_data import RenderSettings, render_dataset, template_vehicles
+
+    settings = RenderSettings(
+        crop_size=cfg.input_size,
+        keypoint_sigma=cfg.keypoint_sigma,
+        wireframe_sigma=cfg.wireframe_sigma,
+    )
+    train_pts, train_types, names = template_vehicles(cfg.train_template_seed)
+    val_pts, val_types, _ = template_vehicles(cfg.val_template_seed)
+    tag = f"s{cfg.input_size}"
+    train = cached_dataset(
+        out / "data" / f"train_{tag}_n{cfg.n_train}_t{cfg.train_template_seed}.npz",
+        lambda p: render_dataset(train_pts, train_types, cfg.n_train, cfg.seed, settings, p),
+        progress,
+    )
+    val = cached_dataset(
+        out / "data" / f"val_{tag}_n{cfg.n_val}_t{cfg.val_template_seed}.npz",
+        lambda p: render_dataset(val_pts, val_types, cfg.n_val, cfg.seed + 10_000, settings, p),
+        progress,
+    )
+    return train, val, names
+
+
+def run(args: argparse.Namespace) -> int:
+    import jax
+
+    from vehrecon_jax.cnn.augment import appearance_mirror
+    from vehrecon_jax.cnn.model import architecture, init_variables
+    from vehrecon_jax.cnn.train import Trainer, fit
+    from vehrecon_jax.cnn.weights_import import import_vgg19
+    from vehrecon_jax.shape import load_shape_model_from_config
+    from vehrecon_jax.shape import topology as topo
+
+    config = _cnn_config(args)
+    cfg = config.cnn
+    shape = load_shape_model_from_config(config.shape)
+    appearance = np.asarray(shape.appearance)
+    if tuple(shape.type_names) != tuple(_template_type_names()):
+        raise InputError(
+            args.config or "shape model",
+            f"shape model types {shape.type_names} differ from the rendered "
+            "template types; train-cnn renders template vehicles",
+        )
+    if not np.array_equal(appearance, topo.APPEARANCE):
+        raise InputError(args.config or "shape model", "appearance keypoints differ from topology")
+    mirror = appearance_mirror(appearance, topo.MIRROR)
+    preprocessing = cfg.preprocessing
+    variables = None
+    arch = architecture(
+        cfg.width,
+        len(appearance),
+        len(shape.type_names),
+        cfg.viewpoint_levels,
+        dropout_rate=cfg.dropout_rate,
+        preprocessing=preprocessing,
+    )
+    if args.init_vgg19 is not None:
+        variables = init_variables(arch, jax.random.key(cfg.seed), cfg.input_size)
+        variables, preprocessing = import_vgg19(args.init_vgg19, variables)
+        arch = dataclasses.replace(arch, preprocessing=preprocessing)
+        cfg = dataclasses.replace(cfg, preprocessing=preprocessing)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    train, val, names = datasets(cfg, out, not args.quiet)
+    meta = {
+        "type_names": list(shape.type_names),
+        "keypoint_names": [shape.keypoint_names[i] for i in appearance],
+        "cnn_config": dataclasses.asdict(cfg),
+        "training_data": {
+            "source": "rendered template vehicles (vehrecon_jax.cnn.training_data)",
+            "n_train": int(len(train["images"])),
+            "n_val": int(len(val["images"])),
+            "train_template_seed": cfg.train_template_seed,
+            "val_template_seed": cfg.val_template_seed,
+        },
+        "init_vgg19": str(args.init_vgg19) if args.init_vgg19 else None,
+    }
+    trainer = Trainer(arch, cfg, mirror, cfg.input_size)
+    limit = None if args.time_limit_min is None else 60.0 * args.time_limit_min
+    result = fit(
+        trainer,
+        train,
+        val,
+        out,
+        meta,
+        resume=not args.no_resume,
+        time_limit_s=limit,
+        progress=not args.quiet,
+        initial_variables=variables,
+    )
+    if result["history"]:
+        last = result["history"][-1]
+        print(
+            f"epoch {last['epoch']}: val loss {last['val_loss']:.4f}, "
+            f"PCK@0.1 {last['keypoint_pck_0_1']:.3f}, viewpoint@22.5 "
+            f"{last['viewpoint_acc_22_5']:.3f}, type top-1 {last['type_top1']:.3f}"
+        )
+    print(f"weights: {out} (last), {out / 'best'} (best validation loss)")
+    return 0
+
+
+def _template_type_names():
+    from vehrecon_jax.shape.templates import TYPE_NAMES
+
+    return TYPE_NAMES
