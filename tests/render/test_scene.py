@@ -57,3 +57,26 @@ def test_sensor_noise_is_independent_and_bounded():
     assert a.dtype == np.uint8 and not np.array_equal(a, b)
     expected = 255 * 0.3 ** (1 / 2.2)
     assert abs(float(a.mean()) - expected) < 1.0
+
+
+def test_rigid_local_frames_give_the_interpolated_texture():
+    # the same textured wall, once with per-vertex local coordinates, once with a rigid frame
+    z = 5.0
+    local = np.array([[-3, -3, 0], [3, -3, 0], [3, 3, 0], [-3, 3, 0]], dtype=np.float64)
+    angle = 0.3
+    rot = np.array(
+        [[np.cos(angle), 0, np.sin(angle)], [0, 1, 0], [-np.sin(angle), 0, np.cos(angle)]]
+    )
+    world = local @ rot.T + [0.2, 0.1, z]  # X_W = rot X_local + t
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    materials = [Material((0.5, 0.4, 0.3), 0.4, 0.01)]
+    frame = (rot.T, -rot.T @ np.array([0.2, 0.1, z]))
+    interpolated = Scene([Mesh(world, faces, np.zeros(2, np.int32), local=local)], materials)
+    rigid = Scene(
+        [Mesh(world, faces, np.zeros(2, np.int32), local=local, local_frame=frame)], materials
+    )
+    a = render_view(interpolated.packed(), np.eye(3), np.array([-0.1, 0, 0]), K)
+    b = render_view(rigid.packed(), np.eye(3), np.array([-0.1, 0, 0]), K)
+    drawn = a.face >= 0
+    assert drawn.sum() > 1000
+    assert np.abs(a.radiance[drawn] - b.radiance[drawn]).max() < 6e-3

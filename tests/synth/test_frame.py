@@ -30,7 +30,15 @@ def rendered(tmp_path_factory):
     for index in range(3):
         frame = make_frame(np.random.default_rng([3, index]), LIBRARY, config)
         labels, records = frame_labels(frame, config.intrinsics)
-        write_frame(training, f"{index:06d}", frame, labels, records, config.intrinsics)
+        write_frame(
+            training,
+            f"{index:06d}",
+            frame,
+            labels,
+            records,
+            config.intrinsics,
+            keypoints_of=lambda model: model.vertices[:7],  # stand-in "keypoints": mesh vertices
+        )
         frames.append((frame, labels, records))
     return root, frames
 
@@ -91,6 +99,18 @@ def test_labels_follow_the_visibility(rendered):
                 assert label.truncated == 0.0
             if label.truncated > 0:
                 assert x1 == 0 or x2 == 1241 or y1 == 0 or y2 == 374
+
+
+def test_keypoints_extra_is_the_vehicle_pose_applied_to_v(rendered):
+    import json
+
+    root, frames = rendered
+    frame = frames[0][0]
+    document = json.loads((root / "training" / "vehicles" / "000000.json").read_text())
+    for vehicle, entry in zip(frame.vehicles, document["vehicles"], strict=True):
+        np.testing.assert_allclose(entry["keypoints_v"], vehicle.model.vertices[:7], atol=1e-5)
+        expected = vehicle.vertices_c[:7] - frame.rig.offset
+        np.testing.assert_allclose(entry["keypoints_cam0"], expected, atol=1e-5)
 
 
 def test_same_seed_same_frame():

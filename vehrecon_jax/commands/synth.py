@@ -45,6 +45,12 @@ def register(subparsers) -> None:
     parser.add_argument("--min-vehicles", type=int, default=1)
     parser.add_argument("--max-vehicles", type=int, default=8)
     parser.add_argument("--no-lidar", action="store_true", help="skip the velodyne sweep")
+    parser.add_argument(
+        "--no-keypoints",
+        action="store_true",
+        help="skip the ground-truth keypoints (CAD annotation by template registration, a few "
+        "seconds per CAD model on first use, cached in OUT/cad_keypoints/)",
+    )
     parser.set_defaults(run=run)
 
 
@@ -62,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     config = SynthConfig(
         min_vehicles=args.min_vehicles, max_vehicles=args.max_vehicles, lidar=not args.no_lidar
     )
-    keypoints_of = annotation_function()
+    keypoints_of = None if args.no_keypoints else annotation_function(args.out / "cad_keypoints")
     training = make_folders(args.out)
     manifest = {
         "generator": "vehrecon synth",
@@ -74,6 +80,10 @@ def run(args: argparse.Namespace) -> int:
         "config": dataclasses.asdict(config),
         "keypoints": keypoints_of is not None,
     }
+    if keypoints_of is not None:
+        from vehrecon_jax.shape.topology import KEYPOINT_NAMES
+
+        manifest["keypoint_names"] = list(KEYPOINT_NAMES)
     atomic_write_text(Path(args.out) / "synth.json", json.dumps(manifest, indent=1))
     started = time.perf_counter()
     for index in range(args.start, args.start + args.frames):
@@ -90,11 +100,39 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def annotation_function():
-    """VehicleModel -> keypoints (K, 3) in V from the shape package's CAD annotation, or None
-    where that annotation is not available."""
+def annotation_function(cache_dir: Path):
+    """VehicleModel -> (K, 3) keypoints in V from the shape package's CAD annotation
+    (:func:`vehrecon_jax.shape.annotate.annotate_mesh`, template registration), computed once per
+    model and cached as JSON in ``cache_dir``; None where that annotation is not available."""
     try:
-        from vehrecon_jax.shape import annotate  # noqa: F401
+        from vehrecon_jax.shape.annotate import annotate_mesh
     except ImportError:
+        log.warning("shape annotation unavailable: frames get no ground-truth keypoints")
         return None
-    return None
+    import trimesh
+
+    memo: dict[str, np.ndarray] = {}
+
+    def keypoints_of(model) -> np.ndarray:
+        if model.name in memo:
+            return memo[model.name]
+        path = Path(cache_dir) / (model.name.replace("/", "__") + ".json")
+        if path.is_file():
+            keypoints = np.asarray(json.loads(path.read_text())["keypoints_v"], dtype=np.float64)
+        else:
+            mesh = trimesh.Trimesh(model.vertices, model.faces, process=False)
+            annotation = annotate_mesh(mesh, model.fine_type, model.name)
+            keypoints = np.asarray(annotation.keypoints, dtype=np.float64)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            record = {
+                "model": model.name,
+                "type": model.fine_type,
+                "residual_m": float(annotation.residual_m),
+                "keypoints_v": keypoints.round(5).tolist(),
+            }
+            atomic_write_text(path, json.dumps(record))
+            log.info("annotated %s (residual %.3f m)", model.name, annotation.residual_m)
+        memo[model.name] = keypoints
+        return keypoints
+
+    return keypoints_of

@@ -215,7 +215,7 @@ def rasterize(
         screen[:, 0] += 1.0
         np.clip(screen, 0.0, 1.0, out=screen)
         persp = screen * (1.0 / face_z).astype(np.float32)[f]
-        total = persp.sum(axis=1)
+        total = persp[:, 0] + persp[:, 1] + persp[:, 2]  # (explicit: small-axis sums are slow)
         total = np.where(total > 0, total, np.float32(1.0))
         weights[drawn] = persp / total[:, None]
         depth[drawn] = 1.0 / total

@@ -62,6 +62,9 @@ class Mesh:
       faces: (F, 3) int.
       material: (F,) index into the scene's material table.
       local: (N, 3) coordinates in the mesh's own frame, where textures live (default: vertices).
+      local_frame: optional (R, t) with ``local = R X_W + t`` for every vertex (a rigid object
+        frame). When every mesh has one, views compute the per-pixel local point from the
+        visible surface point instead of interpolating, which is cheaper.
       part: (F,) part label per face (PART_*).
       instance: 0 background, k > 0 vehicle k.
     """
@@ -70,6 +73,7 @@ class Mesh:
     faces: np.ndarray
     material: np.ndarray
     local: np.ndarray | None = None
+    local_frame: tuple[np.ndarray, np.ndarray] | None = None
     part: np.ndarray | None = None
     instance: int = 0
 
@@ -86,8 +90,18 @@ class Scene:
     def packed(self) -> PackedScene:
         """Concatenates the meshes into flat arrays (done once per frame, shared by all views)."""
         verts, local, faces, material, part, instance = [], [], [], [], [], []
+        frames, face_frame, frame_ids = [], [], {}
         offset = 0
         for mesh in self.meshes:
+            if mesh.local_frame is not None:
+                key = id(mesh.local_frame)
+                if key not in frame_ids:
+                    frame_ids[key] = len(frames)
+                    rot, trans = mesh.local_frame
+                    frames.append(np.concatenate([np.asarray(rot), np.asarray(trans)[:, None]], 1))
+                face_frame.append(np.full(len(mesh.faces), frame_ids[key], dtype=np.int32))
+            else:
+                face_frame.append(np.full(len(mesh.faces), -1, dtype=np.int32))
             v = np.asarray(mesh.vertices, dtype=np.float64)
             f = np.asarray(mesh.faces, dtype=np.int64)
             verts.append(v)
@@ -107,6 +121,8 @@ class Scene:
             local=all_local.astype(np.float32),
             faces=all_faces,
             face_normal_local=face_normals(all_local, all_faces).astype(np.float32),
+            face_frame=np.concatenate(face_frame),
+            frames=np.asarray(frames, dtype=np.float64).reshape(-1, 3, 4),
             face_material=np.concatenate(material),
             face_part=np.concatenate(part),
             face_instance=np.concatenate(instance),
@@ -130,6 +146,8 @@ class PackedScene(NamedTuple):
     local: np.ndarray
     faces: np.ndarray
     face_normal_local: np.ndarray
+    face_frame: np.ndarray  # (F,) index into frames, -1 where the mesh has no rigid local frame
+    frames: np.ndarray  # (n, 3, 4) [R | t] with local = R X_W + t
     face_material: np.ndarray
     face_part: np.ndarray
     face_instance: np.ndarray
@@ -170,6 +188,19 @@ class View:
         self.points = points
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot product over the last axis of length 3 (explicit: NumPy's small-axis sums are slow)."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
+def _affine(points: np.ndarray, rot: np.ndarray, trans: np.ndarray) -> np.ndarray:
+    """``points @ rot.T + trans`` for (P, 3) float32 points, elementwise."""
+    r = rot.astype(np.float32)
+    t = trans.astype(np.float32)
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    return np.stack([r[i, 0] * x + r[i, 1] * y + r[i, 2] * z + t[i] for i in range(3)], axis=1)
+
+
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Unit normals (F, 3) of the triangles (zero for degenerate ones)."""
     tri = vertices[faces]
@@ -204,19 +235,33 @@ def render_view(
     points = np.stack([depth * cols[None, :], depth * rows[:, None], depth], axis=-1).astype(
         np.float32
     )
-    local = interpolate(fragments, scene.faces, scene.local)
+    if np.all(scene.face_frame >= 0):
+        # local = R_m X_W + t_m with X_W = R^T (X_cam - t): one rigid map per object frame
+        # (composed into one map per frame; elementwise, as BLAS threads fight on shared cores)
+        flat_frame = np.where(drawn, scene.face_frame[f], -1).reshape(-1)
+        flat_points = points.reshape(-1, 3)
+        local = np.zeros_like(flat_points)
+        for index in np.unique(flat_frame[flat_frame >= 0]):
+            sel = np.flatnonzero(flat_frame == index)
+            rt = scene.frames[index]
+            rot_local = rt[:, :3] @ rotation.T
+            trans_local = rt[:, 3] - rot_local @ np.asarray(translation, dtype=np.float64)
+            local[sel] = _affine(flat_points[sel], rot_local, trans_local)
+        local = local.reshape(points.shape)
+    else:
+        local = interpolate(fragments, scene.faces, scene.local)
     mat = scene.face_material[f]
 
     normals = face_normals(vertices, scene.faces).astype(np.float32)[f]  # (H, W, 3)
-    view_dir = -points / np.maximum(np.sqrt(np.sum(points * points, -1, keepdims=True)), 1e-6)
-    facing = np.sum(normals * view_dir, axis=-1, keepdims=True)
-    normals = np.where(facing < 0, -normals, normals)
-    n_dot_v = np.abs(facing[..., 0])
+    view_dir = -points / np.maximum(np.sqrt(_dot(points, points)), 1e-6)[..., None]
+    facing = _dot(normals, view_dir)
+    normals = normals * np.where(facing < 0, np.float32(-1.0), np.float32(1.0))[..., None]
+    n_dot_v = np.abs(facing)
     sun = (rotation @ scene.sun).astype(np.float32)
-    n_dot_l = np.clip(normals @ sun, 0.0, 1.0)
+    n_dot_l = np.clip(_dot(normals, sun), 0.0, 1.0)
     half = sun[None, None, :] + view_dir
-    half /= np.maximum(np.sqrt(np.sum(half * half, -1, keepdims=True)), 1e-6)
-    n_dot_h = np.clip(np.sum(normals * half, axis=-1), 0.0, 1.0)
+    half /= np.maximum(np.sqrt(_dot(half, half)), 1e-6)[..., None]
+    n_dot_h = np.clip(_dot(normals, half), 0.0, 1.0)
 
     # pixel footprint on the surface (metres): the mip level of the texture
     footprint = np.where(drawn, depth, 1.0) / (intrinsics.fx * np.maximum(n_dot_v, 0.15))

@@ -23,9 +23,11 @@ def expose(
     gamma: float = 2.2,
 ) -> np.ndarray:
     """(H, W, 3) linear radiance -> (H, W, 3) uint8 RGB."""
-    linear = np.clip(radiance * (exposure * gain), 0.0, 1.0).astype(np.float32)
+    linear = np.clip(radiance * np.float32(exposure * gain), 0.0, 1.0).astype(np.float32)
     if blur_sigma_px > 0:
         linear = cv2.GaussianBlur(linear, (0, 0), blur_sigma_px)
-    encoded = 255.0 * linear ** (1.0 / gamma)
-    encoded += rng.normal(0.0, noise_sigma, size=encoded.shape).astype(np.float32)
+    # gamma through a 4096-entry table (12-bit linear input, finer than the 8-bit output needs)
+    table = (255.0 * np.linspace(0.0, 1.0, 4096) ** (1.0 / gamma)).astype(np.float32)
+    encoded = table[np.round(linear * 4095.0).astype(np.int16)]
+    encoded += np.float32(noise_sigma) * rng.standard_normal(encoded.shape, dtype=np.float32)
     return np.clip(np.round(encoded), 0, 255).astype(np.uint8)

@@ -114,5 +114,5 @@ def solid_texture(
             atlas, u, v + row_high, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
         )
         total += weight * (lo + frac * (hi - lo))
-    norm = np.sqrt(np.sum(blend * blend, axis=-1))
+    norm = np.sqrt(blend[..., 0] ** 2 + blend[..., 1] ** 2 + blend[..., 2] ** 2)
     return total / np.maximum(norm, np.float32(1e-6))

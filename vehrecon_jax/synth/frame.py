@@ -156,8 +156,12 @@ def make_frame(
     street = sample_street(rng)
     builder = MeshBuilder(street)
     build_background(builder, rng)
+    # X_C = R_GC X_G + o, so X_G = R_GC^T X_C - R_GC^T o
+    ground_rt = np.asarray(ground.rotation).T
+    ground_frame = (ground_rt, -ground_rt @ np.asarray(ground.origin))
     for mesh in builder.meshes:  # G -> C
         mesh.local = mesh.vertices
+        mesh.local_frame = ground_frame
         mesh.vertices = ground.to_camera(mesh.vertices)
 
     half_fov = float(np.arctan2(config.width / 2, config.focal))
@@ -196,12 +200,18 @@ def make_frame(
             light_mat,
         )
         vertices_c = vehicle_vertices_in_camera(ground, placement, model.vertices)
+        # X_V = R_z^T (X_G - t) = R_z^T R_GC^T X_C + R_z^T (-R_GC^T o - t)
+        c, s = np.cos(placement.heading), np.sin(placement.heading)
+        rz_t = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+        offset_t = ground_frame[1] - np.array([*placement.translation, 0.0])
+        vehicle_frame = (rz_t @ ground_rt, rz_t @ offset_t)
         builder.meshes.append(
             Mesh(
                 vertices_c,
                 model.faces,
                 by_part[model.part],
                 local=model.vertices,
+                local_frame=vehicle_frame,
                 part=model.part,
                 instance=index + 1,
             )

@@ -20,7 +20,8 @@ Extras (not part of KITTI; names chosen not to clash with it):
 - ``planes/ID.txt``: the road plane in camera-0 coordinates, in the KITTI planes format.
 - ``vehicles/ID.json``: per vehicle its instance id, label row (or null), CAD model name, source
   file and type, state (t, theta in G), label pose, visibility figures and, where the shape
-  model's CAD annotation is available, keypoints in V.
+  model's CAD annotation is available, its keypoints in V (``keypoints_v``) and in camera 0
+  (``keypoints_cam0``), in the shape topology's keypoint order.
 
 Every file is written atomically (temporary name + rename).
 """
@@ -42,6 +43,7 @@ from vehrecon_jax.data.kitti import (
     write_velodyne,
 )
 from vehrecon_jax.render.rasterizer import Intrinsics
+from vehrecon_jax.synth.frame import vehicle_vertices_in_camera
 
 FOLDERS = (
     "image_2",
@@ -60,7 +62,7 @@ FOLDERS = (
 
 
 def _write_png(path: Path, image: np.ndarray) -> None:
-    ok, encoded = cv2.imencode(".png", image)
+    ok, encoded = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
     if not ok:
         raise RuntimeError(f"{path}: PNG encoding failed")
     atomic_write_bytes(path, encoded.tobytes())
@@ -144,7 +146,10 @@ def write_frame(
         }
         keypoints = keypoints_of(vehicle.model) if keypoints_of is not None else None
         if keypoints is not None:
-            entry["keypoints_v"] = np.asarray(keypoints, dtype=float).round(5).tolist()
+            keypoints = np.asarray(keypoints, dtype=float)
+            entry["keypoints_v"] = keypoints.round(5).tolist()
+            in_c = vehicle_vertices_in_camera(frame.ground, vehicle.placement, keypoints)
+            entry["keypoints_cam0"] = (in_c - np.asarray(frame.rig.offset)).round(5).tolist()
         vehicles.append(entry)
     document = {
         "frame": frame_id,
