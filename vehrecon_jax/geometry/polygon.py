@@ -23,8 +23,13 @@ import jax.numpy as jnp
 
 
 def polygon_area(vertices: jnp.ndarray) -> jnp.ndarray:
-    """Signed shoelace area of (N, 2) vertices (positive for counter-clockwise order)."""
-    x, y = vertices[:, 0], vertices[:, 1]
+    """Signed shoelace area of (N, 2) vertices (positive for counter-clockwise order).
+
+    Evaluated relative to the first vertex (the formula is translation invariant), so that the
+    products stay at the scale of the polygon and do not cancel in float32 far from the origin.
+    """
+    local = vertices - vertices[0]
+    x, y = local[:, 0], local[:, 1]
     return 0.5 * jnp.sum(x * jnp.roll(y, -1) - jnp.roll(x, -1) * y)
 
 
