@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -102,3 +104,19 @@ def as_float64(tree):
         ),
         tree,
     )
+
+
+@functools.cache
+def jitted(term):
+    """``term`` jitted with its config static (cached, so tests share compilations)."""
+    return jax.jit(term, static_argnums=3)
+
+
+@functools.cache
+def jitted_value_and_grad(term):
+    """``(value, d value / d state)`` of ``term``, jitted with its config static."""
+    return jax.jit(jax.value_and_grad(term), static_argnums=3)
+
+
+def all_finite(tree) -> bool:
+    return all(bool(jnp.all(jnp.isfinite(leaf))) for leaf in jax.tree_util.tree_leaves(tree))

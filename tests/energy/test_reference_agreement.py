@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import functools
-
 import jax
 import numpy as np
 import pytest
 
 from tests.energy import reference
 from tests.energy.models import box_model, ellipsoid_model
-from tests.energy.scenes import as_float64, make_scene, perturb
+from tests.energy.scenes import as_float64, jitted_value_and_grad, make_scene, perturb
 from vehrecon_jax.config import EnergyConfig
 from vehrecon_jax.energy import total
 
@@ -18,9 +16,10 @@ MODELS = {"box": box_model(), "ellipsoid": ellipsoid_model(n_vertices=40, n_edge
 TERMS = ("3d", "keypoint", "wireframe", "position", "orientation", "shape", "shape_mean")
 
 
-@functools.cache
-def _jitted(term):
-    return jax.jit(total.TERMS[term], static_argnums=3)
+def _value_of(term):
+    """The term's value through the same jitted value-and-gradient the robustness tests use."""
+    value_and_grad = jitted_value_and_grad(total.TERMS[term])
+    return lambda *args: value_and_grad(*args)[0]
 
 
 @pytest.mark.parametrize("model_name", sorted(MODELS))
@@ -32,7 +31,7 @@ def test_term_matches_reference(term, model_name, seed):
     state = perturb(true_state, seed + 100, scale=0.5)
     cfg = EnergyConfig()
     expected = reference.term_value(term, state, obs, model, cfg.sigma_model_m)
-    jitted = _jitted(term)
+    jitted = _value_of(term)
     with jax.enable_x64(True):
         value64 = float(jitted(as_float64(state), as_float64(obs), as_float64(model), cfg))
     value32 = float(jitted(state, obs, model, cfg))

@@ -24,10 +24,20 @@ from vehrecon_jax.state import VehicleState
 PROBABILITY_FLOOR = 1e-6
 
 
+def model_viewpoint(translation, heading):
+    """``vartheta_M`` of :func:`~vehrecon_jax.geometry.viewpoint.viewpoint_azimuth`, with a finite
+    gradient also for a vehicle at the camera foot (where the ray direction is undefined and
+    ``atan2(0, 0)`` has a NaN derivative): there the direction ``x_G`` is used.
+    """
+    at_foot = jnp.sum(translation**2, axis=-1, keepdims=True) < 1e-12
+    safe = jnp.where(at_foot, jnp.array([1.0, 0.0], translation.dtype), translation)
+    return viewpoint_azimuth(safe, heading)
+
+
 def viewpoint_prior(state: VehicleState, obs: Observation, model: ShapeModel = None, cfg=None):
     """``E_O`` for one state (a scalar >= 0)."""
     del model, cfg  # no parameters
-    vartheta = viewpoint_azimuth(state.translation, state.heading)
+    vartheta = model_viewpoint(state.translation, state.heading)
     n_bins = obs.viewpoint_probs.shape[0]
     bin_index = jnp.floor(vartheta * (n_bins / (2 * jnp.pi))).astype(jnp.int32) % n_bins
     probability = jnp.maximum(obs.viewpoint_probs[bin_index], PROBABILITY_FLOOR)

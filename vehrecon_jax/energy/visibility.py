@@ -12,7 +12,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from vehrecon_jax.energy.observation import Observation
-from vehrecon_jax.geometry.viewpoint import viewpoint_azimuth, viewpoint_elevation
+from vehrecon_jax.energy.viewpoint import model_viewpoint
+from vehrecon_jax.geometry.viewpoint import viewpoint_elevation
 from vehrecon_jax.shape.model import ShapeModel
 from vehrecon_jax.state import VehicleState
 
@@ -22,7 +23,7 @@ MIN_DEPTH_M = 0.1
 
 def view_bins(state: VehicleState, obs: Observation, model: ShapeModel):
     """(elevation bin, azimuth bin) of the state's viewpoint, as int32 scalars."""
-    azimuth_deg = jnp.rad2deg(viewpoint_azimuth(state.translation, state.heading))
+    azimuth_deg = jnp.rad2deg(model_viewpoint(state.translation, state.heading))
     n_azimuth = model.visibility_keypoints.shape[1]
     azimuth_bin = jnp.round(azimuth_deg * (n_azimuth / 360.0)).astype(jnp.int32) % n_azimuth
     elevation = viewpoint_elevation(state.translation, obs.camera_height)
