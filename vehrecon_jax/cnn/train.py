@@ -77,14 +77,15 @@ def set_learning_rate(opt_state, value: float):
     """Returns ``opt_state`` with the injected learning rate replaced (host side)."""
 
     def visit(state):
-        if isinstance(state, optax.InjectHyperparamsState):
-            hyper = dict(state.hyperparams)
+        hyper = getattr(state, "hyperparams", None)
+        if isinstance(hyper, dict) and "learning_rate" in hyper:  # inject_hyperparams state
+            hyper = dict(hyper)
             hyper["learning_rate"] = jnp.asarray(value, dtype=jnp.float32)
             return state._replace(hyperparams=hyper)
-        if isinstance(state, optax.MultiTransformState):
+        if hasattr(state, "inner_states"):  # multi_transform (partition) state
             inner = {k: visit(v) for k, v in state.inner_states.items()}
             return state._replace(inner_states=inner)
-        if hasattr(state, "inner_state"):  # optax.contrib/masked wrappers
+        if hasattr(state, "inner_state"):  # masked wrappers
             return state._replace(inner_state=visit(state.inner_state))
         if isinstance(state, tuple) and not hasattr(state, "_fields"):
             return tuple(visit(s) for s in state)

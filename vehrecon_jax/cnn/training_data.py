@@ -152,12 +152,17 @@ def render_sample(
     type_index: int,
     rng: np.random.Generator,
     settings: RenderSettings = RenderSettings(),
+    viewpoint: float | None = None,
 ) -> Sample | None:
-    """One rendered crop with targets (None if the vehicle leaves the rendered window)."""
+    """One rendered crop with targets (None if the vehicle leaves the rendered window).
+
+    ``viewpoint`` (radians) fixes the azimuth instead of drawing it.
+    """
     size = settings.crop_size
     distance = rng.uniform(*settings.distance_m)
     rho = np.deg2rad(rng.uniform(-settings.ray_azimuth_deg, settings.ray_azimuth_deg))
-    viewpoint = rng.uniform(0, 2 * np.pi)
+    drawn = rng.uniform(0, 2 * np.pi)
+    viewpoint = drawn if viewpoint is None else float(viewpoint)
     theta = np.pi + rho - viewpoint
     translation = np.array([distance * np.cos(rho), distance * np.sin(rho)])
     frame = GroundFrame.level(CAMERA_HEIGHT_M)

@@ -1,0 +1,78 @@
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+from tests.cnn.tiny import SIZE, TINY
+from vehrecon_jax.cnn.checkpoint import save_weights
+from vehrecon_jax.cnn.crops import crop_to_image
+from vehrecon_jax.cnn.infer import CNNPredictor
+from vehrecon_jax.cnn.model import init_variables
+from vehrecon_jax.energy.observation import make_observation
+from vehrecon_jax.errors import InputError
+from vehrecon_jax.geometry.camera import StereoRig
+from vehrecon_jax.geometry.ground import GroundFrame
+
+
+@pytest.fixture(scope="module")
+def predictor(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("weights")
+    variables = init_variables(TINY, jax.random.key(0), SIZE)
+    save_weights(folder, variables, TINY, SIZE, {"type_names": list("abcdefg")})
+    return CNNPredictor.from_weights(folder)
+
+
+def test_predictions_for_a_frame(predictor):
+    rng = np.random.default_rng(0)
+    left = rng.integers(0, 256, (120, 300, 3), dtype=np.uint8)
+    right = rng.integers(0, 256, (120, 300, 3), dtype=np.uint8)
+    boxes_l = np.array([[10.5, 20.0, 90.0, 70.0], [150.0, 30.0, 290.0, 110.0], [0, 0, 40, 40]])
+    boxes_r = boxes_l - np.array([8.0, 0, 8.0, 0])
+    preds = predictor.predict(left, right, boxes_l, boxes_r, heatmap_size=16)
+    assert len(preds) == 3 and predictor.type_names == tuple("abcdefg")
+    for i, p in enumerate(preds):
+        assert p.keypoint_heatmaps.shape == (2, 36, 16, 16)
+        assert p.wireframe_heatmaps.shape == (2, 4, 16, 16)
+        assert p.keypoint_heatmaps.min() >= 0 and p.keypoint_heatmaps.max() <= 1
+        np.testing.assert_allclose(p.viewpoint_probs.sum(), 1.0, atol=1e-5)
+        np.testing.assert_allclose(p.type_probs.sum(), 1.0, atol=1e-5)
+        assert 0 <= p.viewpoint_mode < 2 * np.pi
+        np.testing.assert_array_equal(p.heatmap_boxes, np.stack([boxes_l[i], boxes_r[i]]))
+        # Heatmap pixel (0, 0) and (15, 15) map to the first/last sample centres of the box.
+        corner = p.crop_to_image[0] @ np.array([15.0, 15.0, 1.0])
+        np.testing.assert_allclose(corner, crop_to_image([15, 15], boxes_l[i], 16))
+    # Batching does not change a detection's result.
+    alone = predictor.predict(left, right, boxes_l[1:2], boxes_r[1:2], heatmap_size=16)[0]
+    np.testing.assert_allclose(alone.keypoint_heatmaps, preds[1].keypoint_heatmaps, atol=1e-5)
+    np.testing.assert_allclose(alone.type_probs, preds[1].type_probs, atol=1e-5)
+    # The outputs are the CNN part of an Observation.
+    p = preds[0]
+    rig = StereoRig(721.5, 721.5, 150.0, 60.0, 0.54, np.zeros(3))
+    obs = make_observation(
+        points=np.zeros((0, 3)),
+        point_sigma=np.zeros(0),
+        ground=GroundFrame.level(1.65),
+        camera_height=1.65,
+        rig=rig,
+        box_left=boxes_l[0],
+        box_right=boxes_r[0],
+        keypoint_heatmaps=p.keypoint_heatmaps,
+        wireframe_heatmaps=p.wireframe_heatmaps,
+        heatmap_boxes=p.heatmap_boxes,
+        viewpoint_probs=p.viewpoint_probs,
+        viewpoint_mode=p.viewpoint_mode,
+        type_probs=p.type_probs,
+    )
+    assert obs.keypoint_heatmaps.shape == (2, 36, 16, 16)
+
+
+def test_bad_inputs_raise_input_error(predictor):
+    image = np.zeros((50, 50, 3), np.uint8)
+    assert predictor.predict(image, image, np.zeros((0, 4)), np.zeros((0, 4))) == []
+    with pytest.raises(InputError, match="empty"):
+        predictor.predict(image, image, [[10, 10, 5, 20]], [[10, 10, 5, 20]])
+    with pytest.raises(InputError, match="one right box"):
+        predictor.predict(image, image, [[0, 0, 10, 10]], np.zeros((0, 4)))
+    with pytest.raises(InputError, match="does not exist"):
+        CNNPredictor.from_weights("/nonexistent/weights")
