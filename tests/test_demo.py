@@ -1,0 +1,37 @@
+"""The embedded default: template-vehicle scenes in the KITTI layout, readable by our reader."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vehrecon_jax.data.kitti import KittiDataset
+from vehrecon_jax.demo import DEMO_VEHICLE_SEED, make_demo_dataset, template_vehicle_library
+
+
+@pytest.fixture(scope="session")
+def demo_root(tmp_path_factory):
+    """Two rendered frames of 2-3 template vehicles (shared by the pipeline/CLI tests)."""
+    root = tmp_path_factory.mktemp("demo_scenes")
+    return make_demo_dataset(root, frames=2, seed=3, min_vehicles=2, max_vehicles=3)
+
+
+def test_library_is_not_the_training_draw():
+    from vehrecon_jax.shape.templates import template_exemplars
+
+    assert DEMO_VEHICLE_SEED != 0
+    library = template_vehicle_library()
+    trained, _ = template_exemplars(0)
+    assert len(library) == len(trained)
+    assert not np.allclose(library[0].vertices, trained[0])
+
+
+def test_demo_frames_load_with_the_kitti_reader(demo_root):
+    dataset = KittiDataset(demo_root.parent)
+    assert dataset.frame_ids() == ["000000", "000001"]
+    for frame in dataset.frames():
+        left, right = frame.load_stereo()
+        assert left.shape == (375, 1242, 3)
+        labels = frame.load_labels()
+        assert 1 <= len(labels) <= 3
+        assert frame.load_calib().rig.baseline == pytest.approx(0.5327, abs=1e-4)

@@ -1,0 +1,80 @@
+"""The whole method on rendered frames: estimates near the ground truth, outputs consistent."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+from vehrecon_jax.config import load_config
+from vehrecon_jax.data.kitti import KittiDataset
+from vehrecon_jax.pipeline import Reconstructor, energy_config_for, vehicle_dimensions
+from vehrecon_jax.shape import load_shape_model
+from tests.test_demo import demo_root  # noqa: F401  (session fixture)
+
+#: A small sampler: the tests check plumbing and determinism, the paper's settings run in demo.
+SMALL_SMC = {"n_particles": 60, "n_iterations": 4, "n_seeds": 6}
+
+
+@pytest.fixture(scope="module")
+def reconstructor():
+    config = load_config(overrides={"energy": {"variant": "base_s_p_o"}, "smc": SMALL_SMC})
+    return Reconstructor(config, model=load_shape_model())
+
+
+@pytest.fixture(scope="module")
+def frame_result(reconstructor, demo_root):  # noqa: F811
+    frame = KittiDataset(demo_root.parent).frame("000000")
+    left, right = frame.load_stereo()
+    result = reconstructor.reconstruct_frame(
+        left, right, frame.load_calib(), key=jax.random.PRNGKey(0)
+    )
+    return frame, result
+
+
+def test_cnn_terms_dropped_without_cnn(reconstructor):
+    assert reconstructor.energy_config.terms == ("3d", "shape", "position")
+    full = load_config(overrides={"energy": {"variant": "full"}}).energy
+    assert energy_config_for(full, has_cnn=True) is full
+
+
+def test_every_labelled_car_near_an_estimate(frame_result):
+    frame, result = frame_result
+    labels = [lab for lab in frame.load_labels() if lab.occluded == 0 and lab.location[2] < 25]
+    assert result.estimates, result.skipped
+    located = np.array([e.label.location for e in result.estimates])
+    for label in labels:
+        gap = np.linalg.norm(located[:, [0, 2]] - np.array(label.location)[[0, 2]], axis=1)
+        # the small sampler and no CNN: within a metre (the paper's ±1.5 m initial window)
+        assert gap.min() < 1.0, (label, located)
+
+
+def test_estimate_label_consistent_with_state(frame_result, reconstructor):
+    _, result = frame_result
+    for estimate in result.estimates:
+        h, w, length = estimate.label.dimensions
+        assert (h, w, length) == pytest.approx(vehicle_dimensions(estimate.keypoints_v))
+        assert 3.0 < length < 6.5 and 1.5 < w < 2.3
+        # the label location is the bottom centre: on the fitted ground plane
+        centre_c = np.asarray(estimate.label.location) + result.rig.offset
+        height = result.layout.ground.plane.signed_distance(centre_c)
+        assert abs(height) < 1e-4
+        x0, y0, x1, y1 = estimate.label.bbox
+        assert 0 <= x0 < x1 <= 1241 and 0 <= y0 < y1 <= 374
+        assert np.isfinite(estimate.energy) and set(estimate.terms) == {"3d", "shape", "position"}
+
+
+def test_same_key_same_result(frame_result, reconstructor):
+    frame, first = frame_result
+    left, right = frame.load_stereo()
+    again = reconstructor.reconstruct_frame(left, right, frame.load_calib(), key=jax.random.PRNGKey(0))
+    for a, b in zip(first.estimates, again.estimates, strict=True):
+        for x, y in zip(a.state, b.state, strict=True):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_images_of_different_size_rejected(reconstructor, frame_result):
+    frame, _ = frame_result
+    left, right = frame.load_stereo()
+    with pytest.raises(ValueError, match="differ in size"):
+        reconstructor.reconstruct_frame(left, right[:, :-1], frame.load_calib())

@@ -1,0 +1,234 @@
+"""``vehrecon reconstruct``: the method over the frames of a KITTI-layout root.
+
+Writes, per frame, ``OUT/label_2/<id>.txt`` (KITTI label_2 rows with score) and
+``OUT/json/<id>.json`` (full state, type distribution, energy per term, timings), each atomically;
+``--resume`` skips frames whose two files exist. A frame that fails (unreadable image, bad calib,
+...) is logged with its file and the problem, recorded in ``OUT/failures.json``, and the run goes
+on. Each frame's PRNG key is derived from the seed and the frame id, so results do not depend on
+which frames run, in which order, or whether the run was resumed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import time
+import zlib
+from pathlib import Path
+
+import jax
+from tqdm import tqdm
+
+from vehrecon_jax.config import VARIANTS, Config, dumps_toml, load_config
+from vehrecon_jax.data.atomic import atomic_write_text
+from vehrecon_jax.data.kitti import Frame, KittiDataset, format_label
+from vehrecon_jax.energy.total import active_terms
+from vehrecon_jax.errors import InputError
+
+log = logging.getLogger("vehrecon.reconstruct")
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "reconstruct",
+        help="reconstruct the vehicles of every frame of a KITTI-layout root",
+        description="Fit the shape model to every detected vehicle of each frame and write KITTI "
+        "label_2 files and JSON states. Frame ids are the stems of image_2/*.png.",
+    )
+    parser.add_argument("--root", type=Path, required=True, help="KITTI root (DIR or DIR/training)")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--frames", help="comma-separated frame ids (default: all)")
+    parser.add_argument("--variant", choices=VARIANTS, help="energy variant (default: config's)")
+    parser.add_argument(
+        "--detector",
+        help="stereo | labels | FILE or DIR of detection files (DIR/<id>.json); default: config's",
+    )
+    parser.add_argument("--config", type=Path, help="TOML config (defaults: the paper's values)")
+    parser.add_argument("--cnn-weights", help="CNN weights folder (overrides [cnn].weights)")
+    parser.add_argument("--asm", help="shape model asset (overrides [shape].asm_path)")
+    parser.add_argument("--seed", type=int, help="PRNG seed (overrides the config's)")
+    parser.add_argument("--resume", action="store_true", help="skip frames already written")
+    parser.add_argument("--pictures", action="store_true", help="also write overlays (PNG)")
+    parser.set_defaults(run=run)
+
+
+def frame_key(seed: int, frame_id: str) -> jax.Array:
+    """The PRNG key of one frame: the run's seed folded with a checksum of the frame id."""
+    return jax.random.fold_in(jax.random.PRNGKey(seed), zlib.crc32(frame_id.encode()) & 0x7FFFFFFF)
+
+
+def resolve_config(args: argparse.Namespace) -> Config:
+    overrides: dict = {}
+    if args.variant:
+        overrides.setdefault("energy", {})["variant"] = args.variant
+        if args.variant == "full_refine":
+            overrides.setdefault("smc", {})["refine"] = True
+    if args.detector:
+        overrides.setdefault("detect", {})["source"] = args.detector
+    if args.cnn_weights is not None:
+        overrides.setdefault("cnn", {})["weights"] = args.cnn_weights
+    if args.asm is not None:
+        overrides.setdefault("shape", {})["asm_path"] = args.asm
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    return load_config(args.config, overrides)
+
+
+def frame_outputs(out: Path, frame_id: str) -> tuple[Path, Path]:
+    return out / "label_2" / f"{frame_id}.txt", out / "json" / f"{frame_id}.json"
+
+
+def process_frame(reconstructor, frame: Frame, config: Config, out: Path, pictures: bool) -> dict:
+    """Runs one frame and writes its outputs; returns its summary. Raises on bad input."""
+    started = time.perf_counter()
+    left, right = frame.load_stereo()
+    calib = frame.load_calib()
+    labels = frame.load_labels() if config.detect.source == "labels" else None
+    detections_path = None
+    if config.detect.source not in ("stereo", "labels"):
+        source = Path(config.detect.source)
+        detections_path = source / f"{frame.id}.json" if source.is_dir() else source
+    result = reconstructor.reconstruct_frame(
+        left,
+        right,
+        calib,
+        key=frame_key(config.seed, frame.id),
+        labels=labels,
+        detections_path=detections_path,
+    )
+    timings = dict(result.timings, total_s=time.perf_counter() - started)
+    provenance = {
+        "variant": config.energy.variant,
+        "energy_terms": list(active_terms(reconstructor.energy_config)),
+        "shape_model": config.shape.asm_path or "default (package asset)",
+        "cnn_weights": config.cnn.weights or None,
+        "detector": config.detect.source,
+    }
+    write_frame_outputs(reconstructor, result, frame, out, timings, provenance)
+    if pictures:
+        write_pictures(reconstructor, result, left, out / "pictures" / frame.id)
+    return {"vehicles": len(result.estimates), "seconds": timings["total_s"]}
+
+
+def write_frame_outputs(reconstructor, result, frame: Frame, out: Path, timings, provenance):
+    """label_2, json, vehicles (type distribution + keypoints in V) and meshes of one frame.
+
+    ``OUT/vehicles/<id>.json`` and ``OUT/mesh/<id>_<row>.ply`` (the fitted mesh in V) are what
+    ``vehrecon evaluate`` reads for the type, keypoint and Velodyne-to-surface metrics.
+    """
+    import numpy as np
+    import trimesh
+
+    from vehrecon_jax.data.atomic import atomic_write_bytes
+
+    label_path, json_path = frame_outputs(out, frame.id)
+    atomic_write_text(label_path, "".join(format_label(e.label) + "\n" for e in result.estimates))
+    document = {
+        "frame": frame.id,
+        "left_image": str(frame.left_path),
+        **provenance,
+        "ground_plane": {
+            "normal": [float(v) for v in result.layout.ground.plane.normal],
+            "offset_m": float(result.layout.ground.plane.offset),
+        },
+        "vehicles": [e.to_json() for e in result.estimates],
+        "skipped_detections": [{"index": i, "reason": r} for i, r in result.skipped],
+        "timings": timings,
+    }
+    atomic_write_text(json_path, json.dumps(document, indent=2) + "\n")
+    extras = [
+        {
+            "row": row,
+            "type_distribution": dict(
+                zip(e.type_names, (float(p) for p in e.type_probs), strict=True)
+            ),
+            "keypoints_v": np.round(e.keypoints_v, 5).tolist(),
+        }
+        for row, e in enumerate(result.estimates)
+    ]
+    atomic_write_text(out / "vehicles" / f"{frame.id}.json", json.dumps(extras) + "\n")
+    faces = np.asarray(reconstructor.model.faces)
+    for row, estimate in enumerate(result.estimates):
+        mesh = trimesh.Trimesh(estimate.keypoints_v, faces, process=False)
+        atomic_write_bytes(out / "mesh" / f"{frame.id}_{row}.ply", mesh.export(file_type="ply"))
+
+
+def write_pictures(reconstructor, result, left, prefix: Path) -> None:
+    """Wireframes on the left image, a bird's-eye view and a 3D view of one frame."""
+    import numpy as np
+
+    from vehrecon_jax import viz
+    from vehrecon_jax.data.kitti import write_image
+
+    model = reconstructor.model
+    states = [e.state for e in result.estimates]
+    height = float(result.layout.ground.plane.offset)
+    names = [f"{i}" for i in range(len(states))]
+    overlay = viz.draw_wireframes(
+        left, result.rig, result.layout.frame, model, states, height, names
+    )
+    write_image(f"{prefix}_wireframes.png", overlay)
+    cloud = result.layout.cloud.points
+    ground_points = result.layout.frame.to_ground(np.asarray(cloud, np.float64))
+    viz.birds_eye(
+        f"{prefix}_bev.png",
+        ground_points,
+        result.layout.free_space,
+        [viz.vehicle_footprint(model, s) for s in states],
+        extent=(-20, 20, 0, 45),
+    )
+    vehicle_points = (
+        np.concatenate([o.points[np.asarray(o.point_mask)] for o in result.observations])
+        if result.observations
+        else None
+    )
+    viz.view_3d(
+        f"{prefix}_3d.png",
+        vehicle_points,
+        [(e.keypoints, np.asarray(model.faces)) for e in result.estimates],
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from vehrecon_jax.pipeline import Reconstructor, load_cnn
+
+    config = resolve_config(args)
+    dataset = KittiDataset(args.root)
+    ids = args.frames.split(",") if args.frames else dataset.frame_ids()
+    if not ids:
+        raise InputError(dataset.root, "no frames (image_2/*.png) to reconstruct")
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "config.toml", dumps_toml(config))
+    todo = [i for i in ids if not (args.resume and all(p.is_file() for p in frame_outputs(out, i)))]
+    if len(todo) < len(ids):
+        log.info("resuming: %d of %d frames already done", len(ids) - len(todo), len(ids))
+    reconstructor = Reconstructor(config, cnn=load_cnn(config))
+    failures, done, vehicles, seconds = {}, 0, 0, 0.0
+    for frame_id in tqdm(todo, desc="frames", unit="frame", disable=None):
+        try:
+            frame = dataset.frame(frame_id)
+            summary = process_frame(reconstructor, frame, config, out, args.pictures)
+        except (InputError, OSError, ValueError) as exc:
+            failures[frame_id] = str(exc)
+            log.error("frame %s failed: %s", frame_id, exc)
+            continue
+        done += 1
+        vehicles += summary["vehicles"]
+        seconds += summary["seconds"]
+    previous = {}
+    failures_path = out / "failures.json"
+    if args.resume and failures_path.is_file():
+        previous = {k: v for k, v in json.loads(failures_path.read_text()).items() if k in todo}
+    previous.update(failures)
+    for frame_id in set(todo) - set(failures):
+        previous.pop(frame_id, None)
+    atomic_write_text(failures_path, json.dumps(previous, indent=2) + "\n")
+    print(
+        f"{done} frames reconstructed ({vehicles} vehicles, {seconds:.1f} s), "
+        f"{len(ids) - len(todo)} skipped as done, {len(failures)} failed -> {out}"
+    )
+    for frame_id, problem in failures.items():
+        print(f"  failed {frame_id}: {problem}")
+    return 1 if failures and not done else 0

@@ -1,0 +1,123 @@
+"""The embedded default: rendered stereo frames of procedurally generated vehicles, and a demo run.
+
+Nothing here reads ``../shared``. The vehicles are template vehicles (the parametric generator of
+:mod:`vehrecon_jax.shape.templates`, drawn with a seed the shipped shape model was *not* learned
+from) rendered by :mod:`vehrecon_jax.synth` into KITTI-layout frames with ground truth. The demo
+then runs the full pipeline (stereo matching, ground plane, free space, stereo detector, SMC) on
+those frames, evaluates against the ground-truth labels and writes pictures.
+
+This is a smoke test of the whole method on data the code makes itself, not an accuracy claim:
+template vehicles come from the same family as the default shape model. Accuracy is measured on
+scenes rendered from real CAD meshes held out of learning (``experiments/``, the evaluation docs).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vehrecon_jax.data.atomic import atomic_write_text
+
+log = logging.getLogger(__name__)
+
+#: Exemplar seed of the demo's vehicles (the shipped template ASM is learned from seed 0).
+DEMO_VEHICLE_SEED = 12345
+
+
+def template_vehicle_library(seed: int = DEMO_VEHICLE_SEED):
+    """Renderable template vehicles, one per exemplar of ``template_exemplars(seed)`` (36)."""
+    from vehrecon_jax.shape.templates import template_exemplars
+    from vehrecon_jax.shape.topology import FACES
+    from vehrecon_jax.synth.vehicles import VehicleModel, label_parts
+
+    keypoints, types = template_exemplars(seed)
+    faces = np.asarray(FACES, dtype=np.int64)
+    library = []
+    for index, (points, type_name) in enumerate(zip(keypoints, types, strict=True)):
+        vertices = np.asarray(points, dtype=np.float64)
+        library.append(
+            VehicleModel(
+                name=f"template-{type_name}-{index:02d}",
+                fine_type=type_name,
+                vertices=vertices,
+                faces=faces,
+                part=label_parts(vertices, faces),
+                source="",
+            )
+        )
+    return library
+
+
+def make_demo_dataset(
+    out: str | Path, frames: int = 3, seed: int = 0, min_vehicles: int = 2, max_vehicles: int = 4
+) -> Path:
+    """Renders ``frames`` KITTI-layout frames of template vehicles into ``out/training``."""
+    from vehrecon_jax.synth.frame import SynthConfig, make_frame
+    from vehrecon_jax.synth.labels import frame_labels
+    from vehrecon_jax.synth.writer import make_folders, write_frame
+
+    library = template_vehicle_library()
+    config = SynthConfig(min_vehicles=min_vehicles, max_vehicles=max_vehicles, lidar=True)
+    training = make_folders(Path(out))
+    for index in range(frames):
+        rng = np.random.default_rng([seed, index])
+        frame = make_frame(rng, library, config)
+        labels, records = frame_labels(frame, config.intrinsics)
+        write_frame(training, f"{index:06d}", frame, labels, records, config.intrinsics)
+    atomic_write_text(
+        Path(out) / "synth.json",
+        json.dumps(
+            {
+                "generator": "vehrecon_jax.demo.make_demo_dataset",
+                "frames": frames,
+                "seed": seed,
+                "vehicles": f"template_exemplars(seed={DEMO_VEHICLE_SEED})",
+            },
+            indent=1,
+        ),
+    )
+    return training
+
+
+def demo_config(config=None):
+    """The demo's config: the paper's parameters, the Base+S+P+O variant (its CNN-free part
+    without CNN weights: 3D likelihood, shape prior, position prior)."""
+    from vehrecon_jax.config import load_config
+
+    return config or load_config(overrides={"energy": {"variant": "base_s_p_o"}})
+
+
+def run_demo(out: str | Path, frames: int = 3, seed: int = 0, config=None) -> dict:
+    """Renders the embedded scenes, reconstructs them, evaluates and draws; returns the metrics.
+
+    Writes ``out/scenes/training/...`` (KITTI layout with ground truth),
+    ``out/reconstruction/{label_2,json,pictures}`` and ``out/metrics.json``.
+    """
+    from vehrecon_jax.commands.reconstruct import process_frame
+    from vehrecon_jax.data.kitti import KittiDataset
+    from vehrecon_jax.eval.kitti_results import evaluate_folder
+    from vehrecon_jax.eval.tables import markdown_report
+    from vehrecon_jax.pipeline import Reconstructor, load_cnn
+
+    out = Path(out)
+    config = demo_config(config)
+    started = time.perf_counter()
+    root = make_demo_dataset(out / "scenes", frames=frames, seed=seed)
+    log.info("rendered %d frames in %.1f s", frames, time.perf_counter() - started)
+    reconstructor = Reconstructor(config, cnn=load_cnn(config))
+    prediction = out / "reconstruction"
+    dataset = KittiDataset(root)
+    for frame in dataset.frames():
+        summary = process_frame(reconstructor, frame, config, prediction, pictures=True)
+        log.info(
+            "frame %s: %d vehicles in %.1f s", frame.id, summary["vehicles"], summary["seconds"]
+        )
+    metrics = evaluate_folder(prediction, root)
+    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2, default=float) + "\n")
+    print(markdown_report(metrics))
+    print(f"\nscenes: {root}\nreconstruction: {prediction}\npictures: {prediction / 'pictures'}")
+    return metrics
