@@ -67,7 +67,9 @@ def test_estimate_label_consistent_with_state(frame_result, reconstructor):
 def test_same_key_same_result(frame_result, reconstructor):
     frame, first = frame_result
     left, right = frame.load_stereo()
-    again = reconstructor.reconstruct_frame(left, right, frame.load_calib(), key=jax.random.PRNGKey(0))
+    again = reconstructor.reconstruct_frame(
+        left, right, frame.load_calib(), key=jax.random.PRNGKey(0)
+    )
     for a, b in zip(first.estimates, again.estimates, strict=True):
         for x, y in zip(a.state, b.state, strict=True):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))

@@ -101,14 +101,14 @@ def run_demo(out: str | Path, frames: int = 3, seed: int = 0, config=None) -> di
     from vehrecon_jax.data.kitti import KittiDataset
     from vehrecon_jax.eval.kitti_results import evaluate_folder
     from vehrecon_jax.eval.tables import markdown_report
-    from vehrecon_jax.pipeline import Reconstructor, load_cnn
+    from vehrecon_jax.pipeline import reconstructor_for
 
     out = Path(out)
     config = demo_config(config)
     started = time.perf_counter()
     root = make_demo_dataset(out / "scenes", frames=frames, seed=seed)
     log.info("rendered %d frames in %.1f s", frames, time.perf_counter() - started)
-    reconstructor = Reconstructor(config, cnn=load_cnn(config))
+    reconstructor = reconstructor_for(config)
     prediction = out / "reconstruction"
     dataset = KittiDataset(root)
     for frame in dataset.frames():

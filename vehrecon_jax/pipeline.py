@@ -480,9 +480,15 @@ def reconstruct(
     The shape model, CNN and compiled energy are cached per config, so a second call is fast.
     Keyword arguments go to :meth:`Reconstructor.reconstruct_frame`.
     """
+    return reconstructor_for(config).reconstruct_frame(left, right, calib, **kwargs)
+
+
+def reconstructor_for(config: Config) -> Reconstructor:
+    """One :class:`Reconstructor` per config and process (shape model, CNN and compiled energy
+    are loaded once; repeated runs in one process reuse the compilation)."""
     if config not in _DEFAULT_RECONSTRUCTORS:
         _DEFAULT_RECONSTRUCTORS[config] = Reconstructor(config, cnn=load_cnn(config))
-    return _DEFAULT_RECONSTRUCTORS[config].reconstruct_frame(left, right, calib, **kwargs)
+    return _DEFAULT_RECONSTRUCTORS[config]
 
 
 def load_cnn(config: Config):

@@ -191,7 +191,7 @@ def write_pictures(reconstructor, result, left, prefix: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vehrecon_jax.pipeline import Reconstructor, load_cnn
+    from vehrecon_jax.pipeline import reconstructor_for
 
     config = resolve_config(args)
     dataset = KittiDataset(args.root)
@@ -204,7 +204,7 @@ def run(args: argparse.Namespace) -> int:
     todo = [i for i in ids if not (args.resume and all(p.is_file() for p in frame_outputs(out, i)))]
     if len(todo) < len(ids):
         log.info("resuming: %d of %d frames already done", len(ids) - len(todo), len(ids))
-    reconstructor = Reconstructor(config, cnn=load_cnn(config))
+    reconstructor = reconstructor_for(config)
     failures, done, vehicles, seconds = {}, 0, 0, 0.0
     for frame_id in tqdm(todo, desc="frames", unit="frame", disable=None):
         try:
