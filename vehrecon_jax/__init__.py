@@ -1,13 +1,23 @@
 """vehrecon_jax: vehicle pose, type and shape from stereo images (Coenen & Rottensteiner).
 
-The package is laid out by concept (see ``../shared/DESIGN.md``):
+The package is laid out by concept (see ``../shared/DESIGN.md`` and the README):
+geometry, data, shape, stereo, detect, cnn, energy, inference, render/synth, eval, and
+:mod:`vehrecon_jax.pipeline`, which chains them.
 
-- :mod:`vehrecon_jax.geometry` -- cameras, the ground frame G, vehicle states and KITTI labels.
-- :mod:`vehrecon_jax.data` -- KITTI file formats and dataset walking, atomic writes.
-- :mod:`vehrecon_jax.config` -- frozen, validated configuration loaded from TOML.
+``vehrecon_jax.reconstruct(left, right, calib, config)`` reconstructs one stereo frame (see
+:func:`vehrecon_jax.pipeline.reconstruct`); it is imported lazily so that ``import vehrecon_jax``
+stays cheap.
 """
 
 from vehrecon_jax.errors import InputError
 
-__all__ = ["InputError"]
+__all__ = ["InputError", "reconstruct"]
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    if name == "reconstruct":
+        from vehrecon_jax.pipeline import reconstruct
+
+        return reconstruct
+    raise AttributeError(f"module 'vehrecon_jax' has no attribute {name!r}")
