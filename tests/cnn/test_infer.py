@@ -46,6 +46,10 @@ def test_predictions_for_a_frame(predictor):
     alone = predictor.predict(left, right, boxes_l[1:2], boxes_r[1:2], heatmap_size=16)[0]
     np.testing.assert_allclose(alone.keypoint_heatmaps, preds[1].keypoint_heatmaps, atol=1e-5)
     np.testing.assert_allclose(alone.type_probs, preds[1].type_probs, atol=1e-5)
+    # A heatmap size that does not divide the crop size (area interpolation).
+    odd = predictor.predict(left, right, boxes_l[:1], boxes_r[:1], heatmap_size=12)[0]
+    assert odd.keypoint_heatmaps.shape == (2, 36, 12, 12)
+    assert 0 <= odd.keypoint_heatmaps.min() and odd.keypoint_heatmaps.max() <= 1
     # The outputs are the CNN part of an Observation.
     p = preds[0]
     rig = StereoRig(721.5, 721.5, 150.0, 60.0, 0.54, np.zeros(3))
@@ -65,6 +69,21 @@ def test_predictions_for_a_frame(predictor):
         type_probs=p.type_probs,
     )
     assert obs.keypoint_heatmaps.shape == (2, 36, 16, 16)
+
+
+def test_resample_matrix_block_means_and_rows():
+    from vehrecon_jax.cnn.infer import resample_matrix
+
+    np.testing.assert_allclose(resample_matrix(8, 4), np.kron(np.eye(4), [[0.5, 0.5]]))
+    for source, target in ((96, 56), (56, 96), (10, 3)):
+        m = resample_matrix(source, target)
+        np.testing.assert_allclose(m.sum(axis=1), 1.0)
+        # A linear ramp of pixel centres maps to the target pixel centres.
+        ramp = (np.arange(source) + 0.5) / source
+        expected = (np.arange(target) + 0.5) / target
+        inner = slice(1, -1) if target > source else slice(None)
+        # (area averages of a sampled ramp are exact to within a fraction of a source pixel)
+        np.testing.assert_allclose((m @ ramp)[inner], expected[inner], atol=0.25 / source)
 
 
 def test_bad_inputs_raise_input_error(predictor):

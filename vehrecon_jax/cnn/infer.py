@@ -64,15 +64,35 @@ def _forward(arch: Architecture):
     return run
 
 
+def resample_matrix(source: int, target: int) -> np.ndarray:
+    """(target, source) weights mapping a 1-D map of ``source`` pixels onto ``target`` pixels over
+    the same interval: area averaging (overlap of the target pixel with each source pixel) when
+    shrinking, linear interpolation at the target pixel centres when enlarging. Rows sum to 1."""
+    if target <= source:
+        edges = np.arange(target + 1) * (source / target)
+        lo, hi = edges[:-1, None], edges[1:, None]
+        j = np.arange(source)[None, :]
+        overlap = np.clip(np.minimum(hi, j + 1) - np.maximum(lo, j), 0.0, None)
+        return overlap / overlap.sum(axis=1, keepdims=True)
+    centres = (np.arange(target) + 0.5) * (source / target) - 0.5
+    centres = np.clip(centres, 0, source - 1)
+    j0 = np.floor(centres).astype(int)
+    j1 = np.minimum(j0 + 1, source - 1)
+    w1 = centres - j0
+    m = np.zeros((target, source))
+    m[np.arange(target), j0] += 1 - w1
+    m[np.arange(target), j1] += w1
+    return m
+
+
 def _pool(maps: np.ndarray, size: int) -> np.ndarray:
-    """(N, S, S, C) -> (N, size, size, C) by block averaging (S a multiple of size)."""
-    n, s, _, c = maps.shape
+    """(N, S, S, C) -> (N, size, size, C) with :func:`resample_matrix` along both axes (block
+    means when ``size`` divides S); the map keeps covering the same box."""
+    s = maps.shape[1]
     if size == s:
         return maps
-    if s % size:
-        raise ValueError(f"heatmap_size {size} must divide the crop size {s}")
-    k = s // size
-    return maps.reshape(n, size, k, size, k, c).mean(axis=(2, 4))
+    m = resample_matrix(s, size).astype(np.float32)
+    return np.einsum("ij,njkc,lk->nilc", m, maps, m, optimize=True)
 
 
 class CNNPredictor:
