@@ -6,14 +6,16 @@ calibrations live in the rectified camera-0 frame instead; the two differ by the
 ``offset`` read from the 4th column of P2 (``X_C = X_cam0 + offset``), which is non-zero in
 object calibrations (about 6 cm in x) and zero in the stereo-2015 ones.
 
-Every function is written with array operators and ``jnp`` so that it is pure and jittable;
-NumPy inputs work as well.
+Every function is pure and jittable. With only NumPy (or Python) inputs it computes in NumPy,
+so host code (point clouds of a whole image) neither compiles per array shape nor leaves float64;
+as soon as one input is a JAX array or tracer it computes in ``jnp``.
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -66,6 +68,15 @@ class StereoRig(NamedTuple):
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
 
+def _namespace(*arrays):
+    """``jnp`` if any input is a JAX array (or tracer), else ``np``."""
+    return jnp if any(isinstance(a, jax.Array) for a in arrays) else np
+
+
+def _rig_leaves(rig: StereoRig):
+    return (rig.fx, rig.fy, rig.cx, rig.cy, rig.baseline)
+
+
 def project(rig: StereoRig, points: jnp.ndarray) -> jnp.ndarray:
     """Pinhole projection into the left image: ``u = fx X/Z + cx``, ``v = fy Y/Z + cy``.
 
@@ -75,19 +86,22 @@ def project(rig: StereoRig, points: jnp.ndarray) -> jnp.ndarray:
     Returns:
       (..., 2) pixel coordinates (u, v).
     """
+    xp = _namespace(points, *_rig_leaves(rig))
     z = points[..., 2]
-    safe_z = jnp.where(jnp.abs(z) > 1e-6, z, 1e-6)
+    safe_z = xp.where(xp.abs(z) > 1e-6, z, 1e-6)
     u = rig.fx * points[..., 0] / safe_z + rig.cx
     v = rig.fy * points[..., 1] / safe_z + rig.cy
-    return jnp.stack([u, v], axis=-1)
+    return xp.stack([u, v], axis=-1)
 
 
 def project_right(rig: StereoRig, points: jnp.ndarray) -> jnp.ndarray:
     """Projection into the right image: the left projection shifted by the disparity fB/Z."""
+    xp = _namespace(points, *_rig_leaves(rig))
     uv = project(rig, points)
     z = points[..., 2]
-    safe_z = jnp.where(jnp.abs(z) > 1e-6, z, 1e-6)
-    return uv.at[..., 0].add(-rig.fx * rig.baseline / safe_z)
+    safe_z = xp.where(xp.abs(z) > 1e-6, z, 1e-6)
+    shift = xp.stack([-rig.fx * rig.baseline / safe_z, xp.zeros_like(safe_z)], axis=-1)
+    return uv + shift
 
 
 def disparity_of_depth(rig: StereoRig, depth: jnp.ndarray) -> jnp.ndarray:
@@ -103,10 +117,11 @@ def triangulate(rig: StereoRig, u, v, disparity) -> jnp.ndarray:
     Returns:
       (..., 3) points in C.
     """
+    xp = _namespace(u, v, disparity, *_rig_leaves(rig))
     z = rig.fx * rig.baseline / disparity
     x = (u - rig.cx) * z / rig.fx
     y = (v - rig.cy) * z / rig.fy
-    return jnp.stack([x, y, z], axis=-1)
+    return xp.stack([x, y, z], axis=-1)
 
 
 def depth_sigma(rig: StereoRig, depth, sigma_disparity: float = SIGMA_DISPARITY_PX):

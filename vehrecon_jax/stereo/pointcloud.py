@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 from vehrecon_jax.errors import InputError
-from vehrecon_jax.geometry.camera import StereoRig, depth_sigma
+from vehrecon_jax.geometry.camera import StereoRig, depth_sigma, triangulate
 
 
 class PointCloud(NamedTuple):
@@ -94,10 +94,9 @@ def point_cloud_from_disparity(
         )
     v, u = np.nonzero(valid)
     d = disparity[v, u]
-    # geometry.camera.triangulate's formulas in NumPy (it returns jax arrays, whose dispatch and
-    # per-shape compilation cost more than the arithmetic here); tests check they agree.
-    z = rig.fx * rig.baseline / d.astype(np.float64)
-    points = np.stack([(u - rig.cx) * z / rig.fx, (v - rig.cy) * z / rig.fy, z], axis=1)
+    # NumPy inputs keep triangulate on the host in float64 (no per-shape compilation)
+    points = triangulate(rig, u.astype(np.float64), v.astype(np.float64), d.astype(np.float64))
+    z = points[:, 2]
     points = points.astype(np.float32)
     sigma = np.asarray(depth_sigma(rig, z, sigma_disparity_px))
     index_map = np.full(disparity.shape, -1, dtype=np.int32)
