@@ -73,8 +73,8 @@ def blurred_wireframe_sqrt(pixels, edge_uv, blur_px, edge_in_side):
     return jnp.exp(-0.5 * nearest)
 
 
-def wireframe_bhattacharyya(state: VehicleState, obs: Observation, model: ShapeModel, cfg):
-    """``E_W`` for one state (a scalar <= 0)."""
+def _sqrt_wireframe_images(state: VehicleState, obs: Observation, model: ShapeModel, cfg):
+    """``sqrt(I_i^w)`` (2, 4, h*w) at the heatmap pixel centres of both images."""
     keypoints_v = synthesize(model, state.shape)
     keypoints_c = vehicle_to_camera(obs.ground, state.translation, state.heading, keypoints_v)
     ends_c = keypoints_c[model.edges]  # (E, 2, 3)
@@ -84,14 +84,24 @@ def wireframe_bhattacharyya(state: VehicleState, obs: Observation, model: ShapeM
     mid_depth = jnp.maximum(jnp.mean(ends_c[..., 2], axis=-1), MIN_DEPTH_M)
     blur_px = obs.rig.fx * cfg.sigma_model_m / mid_depth
     edge_uv = jnp.stack([project(obs.rig, ends_c), project_right(obs.rig, ends_c)])  # (2,E,2,2)
-
     heatmap_shape = obs.wireframe_heatmaps.shape[-2:]
-    sqrt_heatmaps = jnp.sqrt(obs.wireframe_heatmaps).reshape(2, 4, -1)
 
-    def image_term(box, uv, sqrt_h):
+    def image(box, uv):
         pixels = heatmap_pixel_centres(box, heatmap_shape).reshape(-1, 2)
-        sqrt_i = blurred_wireframe_sqrt(pixels, uv, blur_px, edge_in_side)
-        bc = jax.vmap(bhattacharyya_coefficient)(sqrt_i, sqrt_h)  # (4,)
-        return jnp.sum(jnp.log1p(-jnp.clip(bc, 0.0, 1.0 - BC_EPSILON)))
+        return blurred_wireframe_sqrt(pixels, uv, blur_px, edge_in_side)
 
-    return 0.5 * jnp.sum(jax.vmap(image_term)(obs.heatmap_boxes, edge_uv, sqrt_heatmaps))
+    return jax.vmap(image)(obs.heatmap_boxes, edge_uv)
+
+
+def wireframe_images(state: VehicleState, obs: Observation, model: ShapeModel, cfg):
+    """The blurred wireframe images ``I_i^w`` (2, 4, h, w) on the heatmaps' pixel grids."""
+    sqrt_images = _sqrt_wireframe_images(state, obs, model, cfg)
+    return (sqrt_images**2).reshape(obs.wireframe_heatmaps.shape)
+
+
+def wireframe_bhattacharyya(state: VehicleState, obs: Observation, model: ShapeModel, cfg):
+    """``E_W`` for one state (a scalar <= 0)."""
+    sqrt_images = _sqrt_wireframe_images(state, obs, model, cfg)  # (2, 4, h*w)
+    sqrt_heatmaps = jnp.sqrt(obs.wireframe_heatmaps).reshape(sqrt_images.shape)
+    bc = jax.vmap(jax.vmap(bhattacharyya_coefficient))(sqrt_images, sqrt_heatmaps)  # (2, 4)
+    return 0.5 * jnp.sum(jnp.log1p(-jnp.clip(bc, 0.0, 1.0 - BC_EPSILON)))

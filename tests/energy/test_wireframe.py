@@ -1,0 +1,81 @@
+"""Wireframe likelihood: Bhattacharyya coefficient and the blurred wireframe."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tests.energy.models import box_model
+from tests.energy.scenes import all_finite, jitted, jitted_value_and_grad, make_scene, perturb
+from vehrecon_jax.config import EnergyConfig
+from vehrecon_jax.energy.wireframe import (
+    BC_EPSILON,
+    bhattacharyya_coefficient,
+    blurred_wireframe_sqrt,
+    wireframe_bhattacharyya,
+    wireframe_images,
+)
+
+CFG = EnergyConfig()
+MODEL = box_model()
+energy = jitted(wireframe_bhattacharyya)
+images = jitted(wireframe_images)
+
+
+def bc(a, b):
+    return float(bhattacharyya_coefficient(jnp.sqrt(a), jnp.sqrt(b)))
+
+
+@settings(max_examples=30)
+@given(st.integers(0, 2**31 - 1), st.floats(0.01, 100.0))
+def test_bc_in_unit_interval_and_one_for_identical_or_proportional_maps(seed, scale):
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(0, 1, 50) * (rng.uniform(0, 1, 50) < 0.7)
+    b = rng.uniform(0, 1, 50)
+    value = bc(a, b)
+    assert -1e-6 <= value <= 1 + 1e-6
+    if a.sum() > 0:
+        assert bc(a, a) == pytest.approx(1.0, abs=1e-6)
+        assert bc(a, scale * a) == pytest.approx(1.0, abs=1e-6)
+
+
+def test_bc_zero_for_disjoint_or_empty_maps():
+    a, b = np.array([1.0, 0, 0, 0]), np.array([0, 0, 1.0, 0])
+    assert bc(a, b) == 0.0
+    assert bc(a, np.zeros(4)) == 0.0
+
+
+def test_heatmaps_equal_to_the_true_wireframe_give_the_lowest_energy():
+    obs, state = make_scene(MODEL, seed=3, heatmap_size=24)
+    own = jnp.clip(images(state, obs, MODEL, CFG), 0.0, 1.0)
+    obs = dataclasses.replace(obs, wireframe_heatmaps=own)
+    n_sides_seen = int(jnp.sum(jnp.sum(own, axis=(-1, -2)) > 0))
+    at_truth = float(energy(state, obs, MODEL, CFG))
+    assert n_sides_seen >= 2
+    assert at_truth == pytest.approx(0.5 * n_sides_seen * np.log(BC_EPSILON), rel=1e-3)
+    for seed in range(5):
+        assert float(energy(perturb(state, seed), obs, MODEL, CFG)) > at_truth + 1.0
+
+
+def test_blurred_edge_profile_is_the_closed_form_gaussian():
+    pixels = jnp.stack([jnp.full(9, 5.0), jnp.arange(9.0) - 4.0], axis=-1)  # across the edge
+    edge = jnp.array([[[0.0, 0.0], [10.0, 0.0]]])
+    blur = jnp.array([1.5])
+    sqrt_i = blurred_wireframe_sqrt(pixels, edge, blur, jnp.array([[True, False, False, False]]))
+    d = np.arange(9.0) - 4.0
+    assert np.allclose(sqrt_i[0] ** 2, np.exp(-(d**2) / (2 * 1.5**2)), atol=1e-6)
+    assert np.all(sqrt_i[1:] == 0.0)  # sides without edges are empty
+
+
+def test_energy_is_between_its_bounds():
+    obs, state = make_scene(MODEL, seed=5)
+    for seed in range(5):
+        value = float(energy(perturb(state, seed, 2.0), obs, MODEL, CFG))
+        assert 4 * np.log(BC_EPSILON) - 1e-3 <= value <= 0.0
+    _, grad = jitted_value_and_grad(wireframe_bhattacharyya)(state, obs, MODEL, CFG)
+    assert all_finite(grad)
