@@ -86,3 +86,33 @@ def test_heldout_rmse_decreases_with_components():
     exemplars, labels = templates.template_exemplars()
     h = asm.heldout_rmse(exemplars[::2], labels[::2], (1, 3, 10))
     assert h[1] > h[3] > h[10] > 0
+
+
+def test_cad_asset_type_modes_follow_the_cad_data():
+    """Committed CAD-learned asset: the n_s = 3 type modes order the dimensions as the type means
+    of the annotated CAD exemplars do (van taller and longer than compact, truck longer than
+    sedan, SUV taller than sedan and compact, sedan longer than compact)."""
+    from vehrecon_jax.shape import asset
+
+    arrays = asset.read_asset(asset.packaged_asset(asset.CAD_ASSET))
+    fit = asset.fit_from_arrays(arrays)
+    modes = fit.type_modes(3)
+    mode_dims = {
+        t: templates.keypoint_dimensions(asm.reconstruct(fit.mean, fit.basis(3), g))
+        for t, g in zip(fit.type_names, modes, strict=True)
+    }
+    data_dims = dict(
+        zip(fit.type_names, templates.keypoint_dimensions(fit.type_means), strict=True)
+    )
+    length, height = 0, 2
+    orderings = [
+        ("van", "compact", height),
+        ("van", "compact", length),
+        ("truck", "sedan", length),
+        ("SUV", "sedan", height),
+        ("SUV", "compact", height),
+        ("sedan", "compact", length),
+    ]
+    for big, small, axis in orderings:
+        assert data_dims[big][axis] > data_dims[small][axis], (big, small, axis)  # data says so
+        assert mode_dims[big][axis] > mode_dims[small][axis] + 0.05, (big, small, axis)

@@ -175,7 +175,7 @@ def load_gazebo(folder: Path) -> trimesh.Trimesh:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # texture/material notes of the loaders
         try:
-            loaded = trimesh.load(mesh_path, force="mesh", process=False)
+            loaded = trimesh.load(mesh_path, force="mesh", process=False, skip_materials=True)
         except (ImportError, ValueError, OSError) as exc:
             raise InputError(mesh_path, f"cannot load mesh ({exc})") from exc
     if scale is None:

@@ -22,7 +22,7 @@ def _pyplot():
     return plt
 
 
-def _draw_model(ax, points, title, elev=18, azim=-125):
+def _draw_model(ax, points, title, half_extent, elev=18, azim=35):
     body = points
     for tri in topo.FACES:
         loop = body[np.r_[tri, tri[0]]]
@@ -36,10 +36,11 @@ def _draw_model(ax, points, title, elev=18, azim=-125):
     ax.scatter(app[:, 0], app[:, 1], app[:, 2], color="tab:green", s=7, depthshade=False)
     ax.set_title(title, fontsize=9)
     ax.view_init(elev=elev, azim=azim)
-    ax.set_xlim(-2.9, 2.9)
-    ax.set_ylim(-1.3, 1.3)
-    ax.set_zlim(0, 2.2)
-    ax.set_box_aspect((5.8, 2.6, 2.2), zoom=1.3)
+    hx, hy, z = half_extent  # the same box for every panel, so that sizes compare
+    ax.set_xlim(-hx, hx)
+    ax.set_ylim(-hy, hy)
+    ax.set_zlim(0, z)
+    ax.set_box_aspect((2 * hx, 2 * hy, z), zoom=1.3)
     ax.set_axis_off()
 
 
@@ -64,9 +65,15 @@ def modes_figure(path: str | Path, mean, basis, type_names, type_modes, subtitle
         f"{t}: gamma=({', '.join(f'{v:+.2f}' for v in g)})"
         for t, g in zip(type_names, type_modes, strict=True)
     ]
+    stacked = np.stack(shapes)
+    half_extent = (
+        float(np.abs(stacked[..., 0]).max()) + 0.05,
+        float(np.abs(stacked[..., 1]).max()) + 0.05,
+        float(stacked[..., 2].max()) + 0.05,
+    )
     for i, (shape, title) in enumerate(zip(shapes, titles, strict=True)):
         ax = fig.add_subplot(rows, cols, i + 1, projection="3d")
-        _draw_model(ax, shape, title)
+        _draw_model(ax, shape, title, half_extent)
     fig.suptitle(
         "ASM: mean and type modes (crease red, semantic blue, mesh black, appearance green)"
         + (f"\n{subtitle}" if subtitle else ""),
