@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("VEHRECON_SHARED", ROOT / ".." / "shared"))
 
 
-def colour_disparity(disparity: np.ndarray, max_disparity: float = 96.0) -> np.ndarray:
+def colour_disparity(disparity: np.ndarray, max_disparity: float = 128.0) -> np.ndarray:
     """NaN/0 -> black; else a jet colour map (RGB)."""
     valid = np.isfinite(disparity) & (disparity > 0)
     scaled = np.clip(np.where(valid, disparity, 0) / max_disparity * 255, 0, 255).astype(np.uint8)
@@ -46,7 +46,7 @@ def colour_disparity(disparity: np.ndarray, max_disparity: float = 96.0) -> np.n
 
 def label(image: np.ndarray, text: str) -> np.ndarray:
     out = image.copy()
-    cv2.putText(out, text, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 4, cv2.LINE_AA)
+    cv2.putText(out, text, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 3, cv2.LINE_AA)
     cv2.putText(out, text, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 1, cv2.LINE_AA)
     return out
 

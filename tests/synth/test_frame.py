@@ -121,3 +121,31 @@ def test_same_seed_same_frame():
     b = make_frame(np.random.default_rng([11, 0]), LIBRARY, config)
     np.testing.assert_array_equal(a.left, b.left)
     np.testing.assert_array_equal(a.view_right.instance, b.view_right.instance)
+
+
+def test_the_silhouette_check_detects_a_pose_error(rendered):
+    import json
+
+    from vehrecon_jax.synth.check import ray_cast_silhouette, vehicle_vertices
+
+    root, frames = rendered
+    frame = frames[0][0]
+    document = json.loads((root / "training" / "vehicles" / "000000.json").read_text())
+    entry = max(document["vehicles"], key=lambda e: e["visible_pixels"] * (e["truncation"] == 0))
+    model = next(m for m in LIBRARY if m.name == entry["cad_model"])
+    mask = frame.view_left.instance == entry["instance"]
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    region = (cols[0] - 3, rows[0] - 3, cols[-1] + 3, rows[-1] + 3)
+    ours = mask[region[1] : region[3] + 1, region[0] : region[2] + 1]
+    ious = []
+    for shift in (0.0, 0.05):  # 5 cm sideways is a visible error
+        moved = dict(
+            entry, translation_g=[entry["translation_g"][0], entry["translation_g"][1] + shift]
+        )
+        cast = ray_cast_silhouette(
+            vehicle_vertices(moved, document, model.vertices), model.faces, frame.calib, region
+        )
+        ious.append((cast & ours).sum() / (cast | ours).sum())
+    coverage = frame.view_left.coverage[entry["instance"] - 1]
+    assert ious[0] > 0.98 or not np.array_equal(coverage, mask)  # exact unless occluded
+    assert ious[1] < ious[0] - 0.01

@@ -58,7 +58,9 @@ def truncation_of(vertices_c: np.ndarray, intrinsics) -> float:
         [[-0.5, -0.5], [w - 0.5, -0.5], [w - 0.5, h - 0.5], [-0.5, h - 0.5]], dtype=np.float32
     ).reshape(-1, 1, 2)
     inside, _ = cv2.intersectConvexConvex(hull, image)
-    return float(np.clip(1.0 - inside / area, 0.0, 1.0))
+    share = 1.0 - inside / area
+    # below 1e-4 is the float32 polygon clipping's rounding, not truncation
+    return float(np.clip(share, 0.0, 1.0)) if share > 1e-4 else 0.0
 
 
 def visibility(instance: np.ndarray, coverage: np.ndarray, index: int, vertices_c, intrinsics):
