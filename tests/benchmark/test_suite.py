@@ -1,0 +1,108 @@
+"""The benchmark harness on a tiny workload: every stable key is present and finite.
+
+Correctness of the harness only; no test here asserts a speed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import pytest
+
+from vehrecon_jax.benchmark.suite import TARGETS, BenchSettings, as_json_ready, run_benchmark
+from vehrecon_jax.energy import total
+
+VARIANTS = ("base", "base_s")
+
+
+@pytest.fixture(scope="module")
+def results():
+    settings = BenchSettings.tiny()
+    settings = dataclasses.replace(settings, variants=VARIANTS, vehicles_variant="base")
+    return as_json_ready(run_benchmark(settings, command="pytest"))
+
+
+def _positive_finite(value) -> bool:
+    return isinstance(value, int | float) and math.isfinite(value) and value > 0
+
+
+def test_json_round_trip(results):
+    assert json.loads(json.dumps(results, allow_nan=False)) == results
+
+
+def test_every_term_has_a_finite_throughput(results):
+    assert set(results["terms"]) == set(total.TERMS)
+    for entry in results["terms"].values():
+        assert _positive_finite(entry["particles_per_s"])
+        assert _positive_finite(entry["compile_s"])
+        assert entry["finite"] is True
+
+
+def test_variants_have_throughput_compile_time_and_seconds_per_vehicle(results):
+    assert set(results["variants"]) == set(VARIANTS)
+    for name, entry in results["variants"].items():
+        for key in ("particles_per_s", "compile_s", "seconds_per_vehicle"):
+            assert _positive_finite(entry[key]), (name, key)
+        assert entry["terms"] == list(total.VARIANT_TERMS[name])
+        assert entry["energy_evaluations"] == 8 * 2  # n_p (n_it + 1) of the tiny sampler
+        assert math.isfinite(entry["final_energy"])
+
+
+def test_baselines_are_present_finite_and_agree_with_the_terms(results):
+    baselines = results["baselines"]
+    names = {f"numpy_{t}" for t in total.TERMS} | {"trimesh_3d", "jax_broadcast_3d"}
+    assert names <= set(baselines)
+    for name, entry in baselines.items():
+        assert _positive_finite(entry["particles_per_s"]), name
+        # each baseline computes the term it is named after (float32 vs float64 tolerance)
+        assert entry["max_relative_difference"] < 1e-3, name
+    for name in names:
+        term = "3d" if name.endswith("_3d") else name.removeprefix("numpy_")
+        ratio = results["speedups"][f"{term}_vs_{name}"]
+        expected = results["terms"][term]["particles_per_s"] / baselines[name]["particles_per_s"]
+        assert ratio == pytest.approx(expected)
+
+
+def test_limits_count_flops_and_compare_with_a_measured_matmul(results):
+    limits = results["limits"]
+    assert _positive_finite(limits["matmul"]["gflops"])
+    workload = results["workload"]
+    for name, pairs in (
+        ("3d", workload["n_points"] * workload["n_faces"]),
+        ("wireframe", 2 * workload["heatmap_size"] ** 2 * workload["n_edges"]),
+    ):
+        entry = limits[name]
+        assert entry["pairs_per_particle"] == pairs
+        assert entry["flops_per_particle"] >= pairs * entry["flops_per_pair"]
+        assert _positive_finite(entry["achieved_gflops"])
+        assert entry["fraction_of_matmul"] == pytest.approx(
+            entry["achieved_gflops"] / limits["matmul"]["gflops"]
+        )
+
+
+def test_scaling_covers_the_sweeps(results):
+    settings = results["settings"]
+    scaling = results["scaling"]
+    assert [r["n_points"] for r in scaling["points"]] == list(settings["points_sweep"])
+    assert [r["n_faces"] for r in scaling["faces"]] == list(settings["faces_sweep"])
+    assert [r["n_vehicles"] for r in scaling["vehicles"]] == list(settings["vehicles_sweep"])
+    for row in scaling["points"] + scaling["faces"]:
+        assert _positive_finite(row["particles_per_s"])
+    for row in scaling["vehicles"]:
+        assert _positive_finite(row["seconds_per_frame"])
+
+
+def test_memory_machine_and_targets(results):
+    memory = results["memory"]
+    assert _positive_finite(memory["peak_rss_bytes"])
+    assert set(memory["xla_temp_bytes"]) >= {f"term_{t}" for t in total.TERMS}
+    machine = results["machine"]
+    assert machine["jax"] and machine["logical_cpus"] >= 1
+    assert len(machine["load_average_start"]) == 3
+    assert results["command"] == "pytest"
+    assert set(results["targets"]) == {key for key, *_ in TARGETS}
+    assert results["targets"]["3d_particles_per_s"]["measured"] == pytest.approx(
+        results["terms"]["3d"]["particles_per_s"]
+    )
