@@ -8,7 +8,9 @@ map at S = 224: five blocks of (2, 2, 4, 4, 4) 3x3 convolutions with ReLU, 2x2/s
 pooling after blocks 1-4 (VGG19's pool5 is not part of the branch, so 224 / 2^4 = 14). The
 ``"vgg19"`` configuration has VGG19's widths (64, 128, 256, 512, 512) and can be initialised from
 ImageNet weights (:mod:`vehrecon_jax.cnn.weights_import`); the ``"narrow"`` configuration has the
-same topology with (8, 16, 32, 64, 64) filters, small enough to train on a CPU. Every convolution
+same topology with (8, 16, 32, 64, 64) filters, small enough to train on a CPU (the shipped
+narrow weights are trained on 64 x 64 crops, ``docs/benchmarks.md``; the crop size is recorded
+beside the weights and inference uses it). Every convolution
 is followed by batch normalisation (paper, "Parameter setting and training"); for imported VGG19
 weights the input branch's batch norms are set to the identity and the branch is frozen, as in the
 paper, so the imported network computes exactly VGG19's features.
@@ -16,8 +18,9 @@ paper, so the imported network computes exactly VGG19's features.
 **Keypoint/wireframe branch** (paper, "Keypoint/Wireframe branch"): a decoder that mirrors the
 encoder: four 2x2/stride-2 transposed convolutions back to S x S, each followed by concatenation
 with the encoder's last feature map of that resolution (skip connection, U-Net style) and two 3x3
-convolutions of that block's width. The head is one 3x3 convolution with C_A + 4 filters, i.e.
-the paper's "C_A + 4 convolution layers" of one filter each, with a sigmoid: C_A appearance
+convolutions of that block's width. The head is one 3x3 convolution (1x1 in the narrow
+configuration, where a 3x3 head would be the costliest layer) with C_A + 4 filters, i.e. the
+paper's "C_A + 4 convolution layers" of one filter each, with a sigmoid: C_A appearance
 keypoint heatmaps (channel c = ``shape_model.appearance[c]``) and the four wireframe-side heatmaps
 (front, back, left, right; ``shape.model.SIDES``), each pixel in [0, 1].
 
@@ -91,6 +94,8 @@ class Architecture:
       viewpoint_levels: bins per hierarchy level, coarse to fine, each dividing the next.
       dropout_rate: dropout of the fully connected layers (paper: 0.5).
       preprocessing: one of :data:`PREPROCESSING`.
+      head_kernel: kernel size of the heatmap head (paper default 3; the narrow configuration
+        uses 1: at full resolution the 3x3 head with C_A + 4 filters is its costliest layer).
     """
 
     widths: tuple[int, ...] = NARROW_WIDTHS
@@ -101,6 +106,7 @@ class Architecture:
     viewpoint_levels: tuple[int, ...] = (8, 16, 32, 64)
     dropout_rate: float = 0.5
     preprocessing: str = "centre"
+    head_kernel: int = 3
 
     def __post_init__(self):
         if len(self.widths) != 5 or len(self.block_convs) != 5:
@@ -130,7 +136,7 @@ def architecture(
     if width == "vgg19":
         base = dict(widths=VGG19_WIDTHS, fc_width=1024)
     elif width == "narrow":
-        base = dict(widths=NARROW_WIDTHS, fc_width=64)
+        base = dict(widths=NARROW_WIDTHS, fc_width=64, head_kernel=1)
     else:
         raise ValueError(f"width must be 'vgg19' or 'narrow', got {width!r}")
     base.update(n_keypoints=n_keypoints, n_types=n_types, viewpoint_levels=tuple(viewpoint_levels))
@@ -246,7 +252,8 @@ class KeypointWireframeBranch(nn.Module):
             x = jnp.concatenate([x, skips[level]], axis=-1)
             x = ConvBN(width, name=f"dec{level + 1}_conv1")(x, train)
             x = ConvBN(width, name=f"dec{level + 1}_conv2")(x, train)
-        return nn.Conv(self.arch.n_heatmaps, (3, 3), padding="SAME", name="head")(x)
+        k = self.arch.head_kernel
+        return nn.Conv(self.arch.n_heatmaps, (k, k), padding="SAME", name="head")(x)
 
 
 class DenseBlock(nn.Module):
