@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from vehrecon_jax.cli import main
@@ -52,3 +53,50 @@ def test_synth_reports_a_bad_cad_folder(tmp_path, capsys):
     )
     assert rc == 2
     assert "CAD folder not found" in capsys.readouterr().err
+
+
+def _apollo_json_folder(folder):
+    """A folder with one ApolloCar3D-format model (x right, y down, z forward, 1-based faces)."""
+    import json as _json
+
+    import trimesh
+
+    box = trimesh.creation.box(extents=(1.8, 1.5, 4.4)).subdivide()  # width, height, length
+    folder.mkdir()
+    record = {
+        "car_type": "3x",
+        "vertices": np.asarray(box.vertices).tolist(),
+        "faces": (np.asarray(box.faces) + 1).tolist(),
+    }
+    (folder / "test-sedan.json").write_text(_json.dumps(record))
+    return folder
+
+
+def test_parallel_workers_write_the_same_frames_from_an_apollo_json_folder(tmp_path):
+    cad = str(_apollo_json_folder(tmp_path / "cad"))
+    common = [
+        "--frames",
+        "2",
+        "--seed",
+        "9",
+        "--cad",
+        cad,
+        "--max-vehicles",
+        "2",
+        "--no-lidar",
+        "--no-keypoints",
+    ]
+    assert main(["synth", "--out", str(tmp_path / "one"), *common]) == 0
+    assert main(["synth", "--out", str(tmp_path / "two"), *common, "--workers", "2"]) == 0
+    record = json.loads((tmp_path / "one" / "training" / "vehicles" / "000000.json").read_text())
+    assert record["vehicles"][0]["cad_model"] == "apollocar3d/test-sedan"
+    assert record["vehicles"][0]["dimensions_lwh"] == pytest.approx([4.4, 1.8, 1.5])
+    for name in (
+        "image_2/000000.png",
+        "image_3/000001.png",
+        "label_2/000001.txt",
+        "disp_occ_0/000000.png",
+        "vehicles/000001.json",
+    ):
+        one = (tmp_path / "one" / "training" / name).read_bytes()
+        assert one == (tmp_path / "two" / "training" / name).read_bytes(), name

@@ -46,6 +46,13 @@ def register(subparsers) -> None:
     parser.add_argument("--max-vehicles", type=int, default=8)
     parser.add_argument("--no-lidar", action="store_true", help="skip the velodyne sweep")
     parser.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="frames rendered in parallel by this many processes (default 1); frames do not "
+        "depend on it",
+    )
+    parser.add_argument(
         "--no-keypoints",
         action="store_true",
         help="skip the ground-truth keypoints (CAD annotation by template registration, a few "
@@ -55,10 +62,9 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vehrecon_jax.synth.frame import SynthConfig, make_frame
-    from vehrecon_jax.synth.labels import frame_labels
+    from vehrecon_jax.synth.frame import SynthConfig
     from vehrecon_jax.synth.vehicles import load_vehicle_library
-    from vehrecon_jax.synth.writer import make_folders, write_frame
+    from vehrecon_jax.synth.writer import make_folders
 
     if args.frames < 0:
         raise InputError("--frames", f"must be >= 0, got {args.frames}")
@@ -85,19 +91,84 @@ def run(args: argparse.Namespace) -> int:
 
         manifest["keypoint_names"] = list(KEYPOINT_NAMES)
     atomic_write_text(Path(args.out) / "synth.json", json.dumps(manifest, indent=1))
+    if args.workers < 1:
+        raise InputError("--workers", f"must be >= 1, got {args.workers}")
     started = time.perf_counter()
-    for index in range(args.start, args.start + args.frames):
-        rng = np.random.default_rng([args.seed, index])
-        frame = make_frame(rng, library, config)
-        labels, records = frame_labels(frame, config.intrinsics)
-        write_frame(
-            training, f"{index:06d}", frame, labels, records, config.intrinsics, keypoints_of
+    global _JOB
+    _JOB = _FrameJob(library, config, training, args.seed, keypoints_of)
+    indices = range(args.start, args.start + args.frames)
+    if args.workers == 1 or args.frames < 2:
+        results = map(_run_frame, indices)
+    else:
+        import multiprocessing
+
+        # spawn (not fork: JAX may already run threads here): each worker loads the CAD
+        # library once in its initializer, then receives only frame indices
+        pool = multiprocessing.get_context("spawn").Pool(
+            args.workers,
+            initializer=_init_worker,
+            initargs=(
+                list(args.cad),
+                config,
+                training,
+                args.seed,
+                keypoints_of is not None,
+                args.out / "cad_keypoints",
+            ),
         )
-        log.info("frame %06d: %d vehicles, %d labelled", index, len(frame.vehicles), len(labels))
+        results = pool.imap(_run_frame, indices)
+    try:
+        for index, n_vehicles, n_labels in results:
+            log.info("frame %06d: %d vehicles, %d labelled", index, n_vehicles, n_labels)
+    finally:
+        if args.workers > 1 and args.frames >= 2:
+            pool.close()
+            pool.join()
     elapsed = time.perf_counter() - started
     if args.frames:
         log.info("%d frames in %.1f s (%.2f frames/s)", args.frames, elapsed, args.frames / elapsed)
     return 0
+
+
+_JOB = None
+
+
+def _init_worker(cad, config, training, seed, keypoints, cache_dir) -> None:
+    from vehrecon_jax.synth.vehicles import load_vehicle_library
+
+    global _JOB
+    keypoints_of = annotation_function(cache_dir) if keypoints else None
+    _JOB = _FrameJob(load_vehicle_library(cad), config, training, seed, keypoints_of)
+
+
+def _run_frame(index: int) -> tuple[int, int, int]:
+    return _JOB(index)
+
+
+class _FrameJob:
+    """Renders, labels and writes frame ``index``."""
+
+    def __init__(self, library, config, training, seed, keypoints_of):
+        self.library, self.config, self.training = library, config, training
+        self.seed, self.keypoints_of = seed, keypoints_of
+
+    def __call__(self, index: int) -> tuple[int, int, int]:
+        from vehrecon_jax.synth.frame import make_frame
+        from vehrecon_jax.synth.labels import frame_labels
+        from vehrecon_jax.synth.writer import write_frame
+
+        frame = make_frame(np.random.default_rng([self.seed, index]), self.library, self.config)
+        labels, records = frame_labels(frame, self.config.intrinsics)
+        write_frame(
+            self.training,
+            f"{index:06d}",
+            frame,
+            labels,
+            records,
+            self.config.intrinsics,
+            self.keypoints_of,
+        )
+        return index, len(frame.vehicles), len(labels)
 
 
 def annotation_function(cache_dir: Path):
