@@ -5,13 +5,26 @@ Workload of issue 5: P = 2000 points, a mesh of about 250 faces (the learned ASM
 200 particles vmapped, float32, CPU. Run:
 
     .venv/bin/python experiments/energy_timing.py [--particles 200] [--repeats 5] [--terms 3d,...]
+        [--grad] [--wide-vectors]
+
+Prints particles per wall-clock second (best of the repeats) and per CPU-second of this process
+(which discounts time-slicing with other processes on a shared machine, not cache or memory
+contention), plus the load average, so that figures from a busy machine can be read correctly.
+``--wide-vectors`` sets ``XLA_FLAGS=--xla_cpu_prefer_vector_width=512`` before JAX starts.
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
+import os
+import sys
 import time
+
+if "--wide-vectors" in sys.argv:  # must precede the first import of jax
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "") + " --xla_cpu_prefer_vector_width=512"
+    ).strip()
 
 import jax
 import jax.numpy as jnp
@@ -31,7 +44,6 @@ def workload_model():
 
         return load_shape_model(), "learned ASM"
     except (ImportError, AttributeError, FileNotFoundError, OSError):
-        import sys
         from pathlib import Path
 
         sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -86,13 +98,15 @@ def particles(n, t, theta, n_s, seed=1):
 
 
 def time_fn(fn, *args, repeats):
-    jax.block_until_ready(fn(*args))  # compile
-    best = np.inf
+    """Best wall-clock and best CPU seconds of one call, after a compiling call."""
+    jax.block_until_ready(fn(*args))
+    best_wall = best_cpu = np.inf
     for _ in range(repeats):
-        start = time.perf_counter()
+        wall, cpu = time.perf_counter(), time.process_time()
         jax.block_until_ready(fn(*args))
-        best = min(best, time.perf_counter() - start)
-    return best
+        best_wall = min(best_wall, time.perf_counter() - wall)
+        best_cpu = min(best_cpu, time.process_time() - cpu)
+    return best_wall, best_cpu
 
 
 def main():
@@ -101,6 +115,7 @@ def main():
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--terms", default=",".join(total.TERMS))
     parser.add_argument("--grad", action="store_true", help="also time jax.grad of each term")
+    parser.add_argument("--wide-vectors", action="store_true", help="prefer 512-bit vectors")
     args = parser.parse_args()
     model, name = workload_model()
     obs, t, theta = workload(model)
@@ -111,20 +126,19 @@ def main():
         f"E={model.edges.shape[0]} edges; P={obs.points.shape[0]}; {args.particles} particles; "
         f"devices {jax.devices()}"
     )
+    print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}; load average before: {os.getloadavg()}")
+    n = args.particles
     for term_name in args.terms.split(","):
-        term = total.TERMS[term_name]
-        fn = jax.jit(jax.vmap(functools.partial(term, cfg=cfg), in_axes=(0, None, None)))
-        seconds = time_fn(fn, states, obs, model, repeats=args.repeats)
-        line = (
-            f"{term_name:12s} {args.particles / seconds:10.0f} particles/s ({seconds * 1e3:.1f} ms)"
-        )
+        term = functools.partial(total.TERMS[term_name], cfg=cfg)
+        fn = jax.jit(jax.vmap(term, in_axes=(0, None, None)))
+        wall, cpu = time_fn(fn, states, obs, model, repeats=args.repeats)
+        line = f"{term_name:12s} {n / wall:8.0f} particles/s wall, {n / cpu:8.0f} per CPU-s"
         if args.grad:
-            g = jax.jit(
-                jax.vmap(jax.grad(functools.partial(term, cfg=cfg)), in_axes=(0, None, None))
-            )
-            gs = time_fn(g, states, obs, model, repeats=args.repeats)
-            line += f"   grad {args.particles / gs:10.0f} particles/s"
+            grad = jax.jit(jax.vmap(jax.grad(term), in_axes=(0, None, None)))
+            wall, cpu = time_fn(grad, states, obs, model, repeats=args.repeats)
+            line += f" | grad {n / wall:8.0f} wall, {n / cpu:8.0f} per CPU-s"
         print(line, flush=True)
+    print(f"load average after: {os.getloadavg()}")
 
 
 if __name__ == "__main__":

@@ -31,13 +31,12 @@ from vehrecon_jax.energy.observation import Observation
 from vehrecon_jax.energy.visibility import MIN_DEPTH_M, visible_edges
 from vehrecon_jax.geometry.camera import project, project_right
 from vehrecon_jax.geometry.ground import vehicle_to_camera
+from vehrecon_jax.geometry.triangle import index_bits, pack_distance_and_index
 from vehrecon_jax.shape.model import ShapeModel, synthesize
 from vehrecon_jax.state import VehicleState
 
 #: BC is clipped to [0, 1 - BC_EPSILON] before log(1 - BC).
 BC_EPSILON = 1e-6
-#: Stand-in for "no edge": exp(-HIDDEN / 2) underflows to 0.
-_HIDDEN = 1e30
 
 
 def bhattacharyya_coefficient(sqrt_a: jnp.ndarray, sqrt_b: jnp.ndarray) -> jnp.ndarray:
@@ -48,29 +47,87 @@ def bhattacharyya_coefficient(sqrt_a: jnp.ndarray, sqrt_b: jnp.ndarray) -> jnp.n
     return jnp.where(norm_sq > 0, numerator / jnp.sqrt(safe), 0.0)
 
 
-def segment_distance_sq_2d(points: jnp.ndarray, starts: jnp.ndarray, ends: jnp.ndarray):
-    """Squared distances (N, E) of 2D points (N, 2) to segments ``starts``-``ends`` (E, 2)."""
-    direction = ends - starts  # (E, 2)
-    length_sq = jnp.sum(direction**2, axis=-1)
+def segment_distance_sq_2d(px, py, start, end):
+    """Squared distances of 2D points (coordinate arrays ``px``, ``py``) to one segment."""
+    direction = end - start
+    length_sq = jnp.sum(direction**2)
     inv_length_sq = jnp.where(length_sq > 0, 1.0 / jnp.where(length_sq > 0, length_sq, 1.0), 0.0)
-    dx = points[:, None, 0] - starts[None, :, 0]
-    dy = points[:, None, 1] - starts[None, :, 1]
-    t = jnp.clip((dx * direction[:, 0] + dy * direction[:, 1]) * inv_length_sq, 0.0, 1.0)
-    rx, ry = dx - t * direction[:, 0], dy - t * direction[:, 1]
+    dx, dy = px - start[0], py - start[1]
+    t = jnp.clip((dx * direction[0] + dy * direction[1]) * inv_length_sq, 0.0, 1.0)
+    rx, ry = dx - t * direction[0], dy - t * direction[1]
     return rx * rx + ry * ry
 
 
+def _scan_edges(pixels, edge_uv, blur_px, edge_in_side, carry_index: bool):
+    """Per side, the running minimum over its edges of ``d(p, e)^2 / 2 s_e^2`` (4, N).
+
+    A ``lax.scan`` over the edges: memory O(4 N) instead of the O(4 N E) of a broadcast, which
+    XLA materialises (gigabytes for 200 particles). With ``carry_index`` the carry holds the
+    minimum packed with the edge's index
+    (:func:`~vehrecon_jax.geometry.triangle.pack_distance_and_index`) and the indices (-1 for
+    no edge) are returned instead; otherwise the minima (``inf`` for no edge).
+    """
+    px, py = pixels[:, 0], pixels[:, 1]
+    bits = index_bits(edge_uv.shape[0])
+    int_type = jnp.int64 if pixels.dtype == jnp.float64 else jnp.int32
+    empty = jnp.iinfo(int_type).max if carry_index else jnp.inf
+
+    def visit(nearest, edge):
+        index, uv, blur, in_side = edge
+        value = segment_distance_sq_2d(px, py, uv[0], uv[1]) / (2.0 * blur**2)
+        if carry_index:
+            value = pack_distance_and_index(value, index, bits)
+        return jnp.where(in_side[:, None], jnp.minimum(nearest, value[None, :]), nearest), None
+
+    edges = (jnp.arange(edge_uv.shape[0], dtype=jnp.int32), edge_uv, blur_px, edge_in_side)
+    init = jnp.full((4, pixels.shape[0]), empty, int_type if carry_index else pixels.dtype)
+    nearest, _ = jax.lax.scan(visit, init, edges)
+    if not carry_index:
+        return nearest
+    return jnp.where(nearest == empty, -1, nearest & ((1 << bits) - 1)).astype(jnp.int32)
+
+
+def _nearest_edge_measure_reevaluated(pixels, edge_uv, blur_px, edge_in_side):
+    """The same minima, as the measure of the nearest edge re-evaluated differentiably."""
+    index = _scan_edges(*jax.lax.stop_gradient((pixels, edge_uv, blur_px)), edge_in_side, True)
+    uv, blur = edge_uv[jnp.maximum(index, 0)], blur_px[jnp.maximum(index, 0)]  # (4, N, ...)
+    direction = uv[..., 1, :] - uv[..., 0, :]
+    length_sq = jnp.sum(direction**2, axis=-1)
+    safe_length_sq = jnp.where(length_sq > 0, length_sq, 1.0)
+    offset = pixels[None] - uv[..., 0, :]
+    t = jnp.clip(jnp.sum(offset * direction, axis=-1) / safe_length_sq, 0.0, 1.0)
+    t = jnp.where(length_sq > 0, t, 0.0)
+    measure = jnp.sum((offset - t[..., None] * direction) ** 2, axis=-1) / (2.0 * blur**2)
+    return jnp.where(index >= 0, measure, jnp.inf)
+
+
+@jax.custom_jvp
+def nearest_edge_measure(pixels, edge_uv, blur_px, edge_in_side):
+    """``min_{e in side w} d(p, e)^2 / 2 s_e^2`` (4, N); ``inf`` for sides without edges.
+
+    The value comes from the plain running-minimum scan; derivatives from re-evaluating the
+    nearest edge of each side and pixel (the derivative of the minimum where it is unique),
+    which needs a gather that would otherwise slow the forward pass down about 4x.
+    """
+    return _scan_edges(pixels, edge_uv, blur_px, edge_in_side, False)
+
+
+@nearest_edge_measure.defjvp
+def _nearest_edge_measure_jvp(primals, tangents):
+    return jax.jvp(_nearest_edge_measure_reevaluated, primals, tangents)
+
+
 def blurred_wireframe_sqrt(pixels, edge_uv, blur_px, edge_in_side):
-    """``sqrt(I^w)`` (4, N) at pixel centres (N, 2) for the four sides.
+    """``sqrt(I^w) = exp(-min_e d^2 / 4 s_e^2)`` (4, N) at pixel centres (N, 2), four sides.
 
     Args:
       edge_uv: (E, 2, 2) projected edge ends.
       blur_px: (E,) blur ``s_e`` in pixels.
       edge_in_side: (E, 4) bool, edge visible and member of side w.
     """
-    scaled = segment_distance_sq_2d(pixels, edge_uv[:, 0], edge_uv[:, 1]) / (2.0 * blur_px**2)
-    nearest = jnp.min(jnp.where(edge_in_side.T[:, None, :], scaled[None], _HIDDEN), axis=-1)
-    return jnp.exp(-0.5 * nearest)
+    measure = nearest_edge_measure(pixels, edge_uv, blur_px, edge_in_side)
+    finite = jnp.isfinite(measure)
+    return jnp.where(finite, jnp.exp(-0.5 * jnp.where(finite, measure, 0.0)), 0.0)
 
 
 def _sqrt_wireframe_images(state: VehicleState, obs: Observation, model: ShapeModel, cfg):

@@ -109,28 +109,30 @@ def _distance_sq_xyz(px, py, pz, tri: TriangleConstants):
     return jnp.where(inside, plane_sq, boundary_sq)
 
 
-def _index_bits(n_faces: int) -> int:
-    return max(1, (n_faces - 1).bit_length())
+def index_bits(n_items: int) -> int:
+    """Bits needed for the indices 0 .. n_items - 1 (at least 1)."""
+    return max(1, (n_items - 1).bit_length())
 
 
-def _pack(distance_sq, face, bits: int):
-    """``distance_sq`` (>= 0) as integer bits with the lowest ``bits`` mantissa bits = ``face``.
+def pack_distance_and_index(distance_sq, index, bits: int):
+    """``distance_sq`` (>= 0) as integer bits with the lowest ``bits`` mantissa bits = ``index``.
 
     Non-negative IEEE floats order like their bit patterns, so the integer minimum of packed
-    values is attained by (one of) the nearest faces, and carries its index along: one minimum
+    values is attained by (one of) the nearest items, and carries its index along: one minimum
     instead of a minimum plus a select, which XLA would compute as two fusions that evaluate
     the whole distance twice (measured: about 2.5x slower). Only the ranking uses the packed
     value, with its remaining mantissa bits (float32: a relative resolution of
     ``2**(bits - 23)``, 3e-5 for 256 faces); the distance itself is evaluated again exactly for
-    the chosen face. The integer type matches the float's width (int32 / int64).
+    the chosen item. The integer type matches the float's width (int32 / int64). Also used by
+    the wireframe term for its nearest edges.
     """
     int_type = jnp.int64 if distance_sq.dtype == jnp.float64 else jnp.int32
     keep = jnp.asarray(-(1 << bits), int_type)  # ...1110000: clears the low bits
-    return (jax.lax.bitcast_convert_type(distance_sq, int_type) & keep) | face.astype(int_type)
+    return (jax.lax.bitcast_convert_type(distance_sq, int_type) & keep) | index.astype(int_type)
 
 
 def nearest_faces(points: jnp.ndarray, tri: TriangleConstants) -> jnp.ndarray:
-    """Index of the nearest face of a mesh for each point (see :func:`_pack` for ties).
+    """Index of the nearest face of a mesh for each point (ties: :func:`pack_distance_and_index`).
 
     A ``lax.scan`` over the F faces with a running minimum over the P points, so memory is
     O(P). Not differentiable (an index); :func:`point_mesh_distance_sq` differentiates.
@@ -143,11 +145,11 @@ def nearest_faces(points: jnp.ndarray, tri: TriangleConstants) -> jnp.ndarray:
     """
     px, py, pz = points[:, 0], points[:, 1], points[:, 2]
     n_faces = tri.corners.shape[0]
-    bits = _index_bits(n_faces)
+    bits = index_bits(n_faces)
 
     def visit(best, face):
         index, constants = face
-        packed = _pack(_distance_sq_xyz(px, py, pz, constants), index, bits)
+        packed = pack_distance_and_index(_distance_sq_xyz(px, py, pz, constants), index, bits)
         return jnp.minimum(best, packed), None
 
     int_type = jnp.int64 if points.dtype == jnp.float64 else jnp.int32
@@ -156,14 +158,38 @@ def nearest_faces(points: jnp.ndarray, tri: TriangleConstants) -> jnp.ndarray:
     return (best & ((1 << bits) - 1)).astype(jnp.int32)
 
 
-def point_mesh_distance_sq(points: jnp.ndarray, triangles: jnp.ndarray) -> jnp.ndarray:
-    """Squared distance ``d(x, M)^2 = min_f d(x, f)^2`` of points (P, 3) to a mesh (F, 3, 3).
+def _min_distance_sq(points: jnp.ndarray, tri: TriangleConstants) -> jnp.ndarray:
+    """``min_f d(x, f)^2`` by a scan over faces carrying only the running minimum."""
+    px, py, pz = points[:, 0], points[:, 1], points[:, 2]
 
-    Differentiable w.r.t. points and corners: the nearest face is found without gradients, then
-    the distance to that face alone is evaluated again, whose gradient is the gradient of the
-    minimum wherever the nearest face is unique.
-    """
+    def visit(best, constants):
+        return jnp.minimum(best, _distance_sq_xyz(px, py, pz, constants)), None
+
+    best, _ = jax.lax.scan(visit, jnp.full(points.shape[:1], jnp.inf, points.dtype), tri)
+    return best
+
+
+def _distance_sq_to_nearest_face(points: jnp.ndarray, triangles: jnp.ndarray) -> jnp.ndarray:
+    """The same minimum as the distance to the nearest face, re-evaluated differentiably."""
     tri = triangle_constants(triangles)
     face = nearest_faces(jax.lax.stop_gradient(points), jax.lax.stop_gradient(tri))
     nearest = jax.tree_util.tree_map(lambda x: x[face], tri)
     return point_triangle_distance_sq(points, nearest)
+
+
+@jax.custom_jvp
+def point_mesh_distance_sq(points: jnp.ndarray, triangles: jnp.ndarray) -> jnp.ndarray:
+    """Squared distance ``d(x, M)^2 = min_f d(x, f)^2`` of points (P, 3) to a mesh (F, 3, 3).
+
+    The value is the scan's running minimum. Differentiated (w.r.t. points and corners), the
+    nearest face is found without gradients and the distance to that face alone is evaluated
+    again: its derivative is the derivative of the minimum wherever the nearest face is unique.
+    (Keeping the two apart saves the gather of per-point face constants in the forward pass,
+    which costs about as much as the scan.)
+    """
+    return _min_distance_sq(points, triangle_constants(triangles))
+
+
+@point_mesh_distance_sq.defjvp
+def _point_mesh_distance_sq_jvp(primals, tangents):
+    return jax.jvp(_distance_sq_to_nearest_face, primals, tangents)
