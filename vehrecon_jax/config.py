@@ -171,10 +171,15 @@ class SMCConfig:
     # per bucket pair); beyond the largest bucket, the next multiple of it.
     point_buckets: tuple[int, ...] = (256, 512, 1024, 2048, 4096)
     vehicle_buckets: tuple[int, ...] = (1, 2, 4, 8, 16, 32)
+    # Vehicles evaluated at once inside the compiled call (lax.map with this batch size over a
+    # vmap): bounds memory, which grows with vehicles x particles x energy temporaries. 0: all.
+    vehicle_batch_size: int = 4
 
     def __post_init__(self):
         for name in ("n_particles", "n_iterations", "n_seeds", "refine_steps"):
             _positive(name, getattr(self, name))
+        if self.vehicle_batch_size < 0:
+            raise ValueError("vehicle_batch_size must be >= 0 (0: all vehicles at once)")
         if self.n_seeds > self.n_particles:
             raise ValueError("n_seeds must not exceed n_particles")
         if self.n_particles % self.n_seeds:

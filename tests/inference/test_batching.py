@@ -189,3 +189,16 @@ def test_shared_arguments_are_passed_unbatched():
     )
     expected = observation(0, 30)["points"].mean(0) + np.asarray(offset)
     assert np.linalg.norm(np.asarray(result.estimate.translation[0]) - expected) < 0.2
+
+
+def test_grouped_vehicles_equal_one_vmap():
+    """``vehicle_batch_size`` (lax.map over vmapped groups) changes memory, not results."""
+    obs = [observation(i, 64) for i in range(4)]
+    inits = [initial(i) for i in range(4)]
+    together = infer_vehicles(jax.random.key(4), inits, obs, cloud, CONFIG, AXES)
+    grouped_config = dataclasses.replace(CONFIG, vehicle_batch_size=2)
+    grouped = infer_vehicles(jax.random.key(4), inits, obs, cloud, grouped_config, AXES)
+    for a, b in zip(
+        jax.tree_util.tree_leaves(together), jax.tree_util.tree_leaves(grouped), strict=True
+    ):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=2e-5, atol=2e-5)

@@ -16,6 +16,10 @@ Zero padding is neutral only if the observation marks valid entries with a mask 
 too (bool zeros are False); that is the observation's contract, not checked here. Every other
 leaf must have the same shape for all vehicles.
 
+Memory grows with vehicles x particles x the energy's temporaries (the wireframe term holds
+pixels x edges x sides per particle), so ``SMCConfig.vehicle_batch_size`` vehicles run at once
+under ``vmap`` and ``lax.map`` loops over such groups (0: all at once); same results.
+
 ``jax.jit`` caches one executable per (energy_fn, config, bucket shapes), so a run compiles once
 per bucket. Vehicle ``i`` uses the key ``fold_in(key, i)``: its result does not depend on how
 many other vehicles share the call or on the bucket it landed in (up to float reassociation,
@@ -135,7 +139,13 @@ def _infer_batch(keys, initial_particles, observations, shared, energy_fn, confi
         def run(key, initial, observation):
             return infer_vehicle(key, initial, energy_fn, (observation, shared), config)
 
-    return jax.vmap(run)(keys, initial_particles, observations)
+    if config.vehicle_batch_size == 0 or config.vehicle_batch_size >= keys.shape[0]:
+        return jax.vmap(run)(keys, initial_particles, observations)
+    return jax.lax.map(
+        lambda args: run(*args),
+        (keys, initial_particles, observations),
+        batch_size=config.vehicle_batch_size,
+    )
 
 
 def vehicle_keys(key, n: int):
