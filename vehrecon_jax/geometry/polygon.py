@@ -6,8 +6,14 @@ that is how a polygon with fewer than N vertices is stored.
 
 - :func:`polygon_area`: the surveyor's (shoelace) formula ``A = 1/2 sum_k x_k y_{k+1} -
   x_{k+1} y_k``.
-- :func:`clip_half_plane`: one Sutherland-Hodgman step against ``n . x <= c``; a convex polygon
-  stays convex and gains at most one vertex.
+- :func:`clip_half_plane`: one Sutherland-Hodgman step against the half-plane ``n . x <= c``,
+  with a fixed-size output: every vertex is replaced by its nearest point in the half-plane and
+  the crossings with the line are inserted. The result is the closed path ``pi(boundary)``, ``pi``
+  the projection onto the half-plane; the stretches it runs along the clip line (going back and
+  forth there, possibly) enclose no area, and the straight-line homotopy from the boundary to it
+  never crosses a point inside the half-plane, so its winding numbers, and hence its shoelace
+  area, are those of the clipped polygon. This holds for every sequence of clips, needs no
+  compaction of vertices (no gathers), and doubles the vertex count per clip.
 - :func:`cell_overlap`: area of ``polygon ∩ cell`` by four clips.
 - :func:`grid_overlaps`: the areas for every cell of a regular grid at once. With
   ``Q(a, b) = area(polygon ∩ {x <= a, y <= b})`` (two clips) at the grid's corners, the area in
@@ -18,77 +24,75 @@ that is how a polygon with fewer than N vertices is stored.
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 
 
 def polygon_area(vertices: jnp.ndarray) -> jnp.ndarray:
-    """Signed shoelace area of (N, 2) vertices (positive for counter-clockwise order).
-
-    Evaluated relative to the first vertex (the formula is translation invariant), so that the
-    products stay at the scale of the polygon and do not cancel in float32 far from the origin.
-    """
-    local = vertices - vertices[0]
-    x, y = local[:, 0], local[:, 1]
-    return 0.5 * jnp.sum(x * jnp.roll(y, -1) - jnp.roll(x, -1) * y)
+    """Signed shoelace area of (N, 2) vertices (positive for counter-clockwise order)."""
+    return _area_xy(vertices[..., 0], vertices[..., 1])
 
 
-def _fill_gaps(points: jnp.ndarray, valid: jnp.ndarray) -> jnp.ndarray:
-    """Replaces each invalid slot by the nearest valid point before it (cyclically).
-
-    The result traces the same polygon (repeated vertices add zero area); all zeros when no slot
-    is valid, i.e. the clipped polygon is empty.
-    """
-    index = jnp.where(valid, jnp.arange(points.shape[0]), -1)
-    previous = jax.lax.cummax(index)
-    previous = jnp.where(previous >= 0, previous, jnp.max(index))  # wrap to the last valid one
-    return jnp.where(jnp.any(valid), points[jnp.maximum(previous, 0)], 0.0)
+def _area_xy(x, y):
+    """Shoelace on coordinate arrays (..., N), relative to the first vertex (the formula is
+    translation invariant), so that the products stay at the scale of the polygon and do not
+    cancel in float32 far from the origin."""
+    x, y = x - x[..., :1], y - y[..., :1]
+    return 0.5 * jnp.sum(x * jnp.roll(y, -1, axis=-1) - jnp.roll(x, -1, axis=-1) * y, axis=-1)
 
 
 def clip_half_plane(vertices: jnp.ndarray, normal: jnp.ndarray, offset) -> jnp.ndarray:
-    """Sutherland-Hodgman clip of a convex polygon (N, 2) to ``normal . x <= offset``.
+    """Clips a closed polygon (N, 2) to the half-plane ``normal . x <= offset`` (``normal`` unit).
 
-    Each edge ``p -> q`` contributes at most two output vertices, in order: the crossing point
-    if the edge crosses the line, then ``q`` if ``q`` is inside. So the output has 2N slots;
-    unused slots repeat their predecessor (:func:`_fill_gaps`).
+    A Sutherland-Hodgman step with fixed-size output, as in the module doc: the path
+    ``x -> pi(x)`` with ``pi`` the nearest-point projection onto the half-plane. Each edge
+    ``p -> q`` emits two vertices, the crossing with the line if the edge crosses it (else a
+    repeat of ``pi(p)``) and ``pi(q)``. Outside stretches of the boundary become stretches of
+    the clip line, which enclose no area, so the shoelace area of the result is the area of the
+    clipped polygon. No compaction (no gather) is needed, which keeps this cheap under ``vmap``.
 
     Returns:
-      (2N, 2) vertices of the clipped polygon.
+      (2N, 2) vertices.
     """
-    q = vertices
-    p = jnp.roll(vertices, 1, axis=0)  # p -> q runs over all edges
-    dist_p = p @ normal - offset
-    dist_q = q @ normal - offset
-    p_in, q_in = dist_p <= 0, dist_q <= 0
-    crosses = p_in != q_in
-    denominator = jnp.where(crosses, dist_p - dist_q, 1.0)  # nonzero where it is used
-    crossing = p + (dist_p / denominator)[:, None] * (q - p)
-    points = jnp.stack([crossing, q], axis=1).reshape(-1, 2)
-    valid = jnp.stack([crosses, q_in], axis=1).reshape(-1)
-    return _fill_gaps(points, valid)
+    x, y = _clip_xy(vertices[:, 0], vertices[:, 1], normal[0], normal[1], offset)
+    return jnp.stack([x, y], axis=-1)
 
 
-_LEFT, _RIGHT = jnp.array([-1.0, 0.0]), jnp.array([1.0, 0.0])
-_BELOW, _ABOVE = jnp.array([0.0, -1.0]), jnp.array([0.0, 1.0])
+def _clip_xy(x, y, nx, ny, offset):
+    """:func:`clip_half_plane` on coordinate arrays (..., N) -> (..., 2N), for vectorisation."""
+    px, py = jnp.roll(x, 1, axis=-1), jnp.roll(y, 1, axis=-1)  # p -> q runs over all edges
+    dist_p = px * nx + py * ny - offset
+    dist_q = x * nx + y * ny - offset
+    crosses = (dist_p > 0) != (dist_q > 0)
+    ratio = dist_p / jnp.where(crosses, dist_p - dist_q, 1.0)  # nonzero where it is used
+    out_p, out_q = jnp.maximum(dist_p, 0.0), jnp.maximum(dist_q, 0.0)
+    first_x = jnp.where(crosses, px + ratio * (x - px), px - out_p * nx)
+    first_y = jnp.where(crosses, py + ratio * (y - py), py - out_p * ny)
+    second_x, second_y = x - out_q * nx, y - out_q * ny
+
+    def interleave(a, b):
+        return jnp.stack([a, b], axis=-1).reshape(*a.shape[:-1], -1)
+
+    return interleave(first_x, second_x), interleave(first_y, second_y)
 
 
 def cell_overlap(vertices: jnp.ndarray, cell_min: jnp.ndarray, cell_max: jnp.ndarray):
-    """Area of ``polygon ∩ [x0, x1] x [y0, y1]`` for a convex CCW polygon (N, 2)."""
-    clipped = clip_half_plane(vertices, _RIGHT, cell_max[0])
-    clipped = clip_half_plane(clipped, _ABOVE, cell_max[1])
-    clipped = clip_half_plane(clipped, _LEFT, -cell_min[0])
-    clipped = clip_half_plane(clipped, _BELOW, -cell_min[1])
-    return polygon_area(clipped)
+    """Area of ``polygon ∩ [x0, x1] x [y0, y1]`` for a polygon (N, 2), by four clips."""
+    x, y = vertices[:, 0], vertices[:, 1]
+    x, y = _clip_xy(x, y, 1.0, 0.0, cell_max[0])
+    x, y = _clip_xy(x, y, 0.0, 1.0, cell_max[1])
+    x, y = _clip_xy(x, y, -1.0, 0.0, -cell_min[0])
+    x, y = _clip_xy(x, y, 0.0, -1.0, -cell_min[1])
+    return _area_xy(x, y)
 
 
 def quadrant_area(vertices: jnp.ndarray, corner: jnp.ndarray) -> jnp.ndarray:
     """``Q(a, b)``: area of ``polygon ∩ {x <= a, y <= b}`` for ``corner = (a, b)``."""
-    clipped = clip_half_plane(vertices, _RIGHT, corner[0])
-    return polygon_area(clip_half_plane(clipped, _ABOVE, corner[1]))
+    x, y = _clip_xy(vertices[:, 0], vertices[:, 1], 1.0, 0.0, corner[0])
+    return _area_xy(*_clip_xy(x, y, 0.0, 1.0, corner[1]))
 
 
 def grid_overlaps(vertices: jnp.ndarray, origin, cell_size, shape: tuple[int, int]):
-    """Overlap areas (Gx, Gy) of a convex CCW polygon with the cells of a regular grid.
+    """Overlap areas (Gx, Gy) of a polygon (N, 2) with the cells of a regular grid.
 
     Cell ``[ix, iy]`` is ``[ox + ix l, ox + (ix+1) l] x [oy + iy l, oy + (iy+1) l]``.
     Coordinates are taken relative to the grid origin first, which keeps float32 cancellation
@@ -96,8 +100,25 @@ def grid_overlaps(vertices: jnp.ndarray, origin, cell_size, shape: tuple[int, in
     """
     gx, gy = shape
     local = vertices - origin
-    xs = jnp.arange(gx + 1, dtype=local.dtype) * cell_size
+    xs = jnp.arange(gx + 1, dtype=local.dtype) * cell_size  # corner coordinates
     ys = jnp.arange(gy + 1, dtype=local.dtype) * cell_size
-    corners = jnp.stack(jnp.meshgrid(xs, ys, indexing="ij"), axis=-1)  # (gx+1, gy+1, 2)
-    q = jax.vmap(jax.vmap(quadrant_area, in_axes=(None, 0)), in_axes=(None, 0))(local, corners)
+    n = local.shape[0]
+    # the clip x <= a depends on the column only: once per column, then y <= b per corner
+    col_x, col_y = _clip_xy(
+        jnp.broadcast_to(local[:, 0], (gx + 1, n)),
+        jnp.broadcast_to(local[:, 1], (gx + 1, n)),
+        1.0,
+        0.0,
+        xs[:, None],
+    )  # (gx+1, 2n)
+    shape_q = (gx + 1, gy + 1, 2 * n)
+    q = _area_xy(
+        *_clip_xy(
+            jnp.broadcast_to(col_x[:, None, :], shape_q),
+            jnp.broadcast_to(col_y[:, None, :], shape_q),
+            0.0,
+            1.0,
+            ys[None, :, None],
+        )
+    )  # (gx+1, gy+1)
     return q[1:, 1:] - q[:-1, 1:] - q[1:, :-1] + q[:-1, :-1]
