@@ -123,16 +123,21 @@ def test_population_best_never_increases_and_beats_the_initial_particle():
     )
 
 
+def bowl_at_target(state):
+    return bowl(state, OBS)
+
+
 def test_run_equals_init_then_steps_by_hand():
-    """lax.scan over the iterations, noise drawn up front, is exactly the manual loop."""
+    """lax.scan over the iterations, noise drawn up front, is the manual init/step loop."""
     config = dataclasses.replace(CONFIG, n_iterations=3)
     final, trace = run_jit(jax.random.key(12), start(), bowl, OBS, config)
     keys = jax.random.split(jax.random.key(12), config.n_iterations + 1)
-    energy = jax.jit(jax.vmap(lambda s: bowl(s, OBS)))
-    state = init(keys[0], start(), lambda s: bowl(s, OBS), config)
+    init_jit = jax.jit(init, static_argnames=("energy", "config"))
+    step_jit = jax.jit(step, static_argnames=("energy", "config"))
+    state = init_jit(keys[0], start(), bowl_at_target, config)
     for j in range(1, config.n_iterations + 1):
-        state = step(keys[j], state, lambda s: bowl(s, OBS), config)
-        # Eager and compiled arithmetic may round differently (fusion): equal to float32 ulps.
+        state = step_jit(keys[j], state, bowl_at_target, config)
+        # Separately compiled programs may fuse, hence round, differently: equal to ulps.
         np.testing.assert_allclose(
             np.asarray(trace.best_energy[j - 1]), np.asarray(state.best_energy), rtol=1e-6
         )
@@ -142,9 +147,7 @@ def test_run_equals_init_then_steps_by_hand():
         strict=True,
     ):
         np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-6, atol=1e-6)
-    np.testing.assert_allclose(
-        np.asarray(final.energies), np.asarray(energy(state.particles)), rtol=1e-5
-    )
+    np.testing.assert_allclose(np.asarray(final.energies), np.asarray(state.energies), rtol=1e-5)
 
 
 def test_intervals_shrink_by_085_per_iteration():
