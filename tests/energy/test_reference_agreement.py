@@ -8,7 +8,7 @@ import pytest
 
 from tests.energy import reference
 from tests.energy.models import box_model, ellipsoid_model
-from tests.energy.scenes import as_float64, jitted_value_and_grad, make_scene, perturb
+from tests.energy.scenes import as_float64, jitted, jitted_value_and_grad, make_scene, perturb
 from vehrecon_jax.config import EnergyConfig
 from vehrecon_jax.energy import total
 
@@ -31,10 +31,9 @@ def test_term_matches_reference(term, model_name, seed):
     state = perturb(true_state, seed + 100, scale=0.5)
     cfg = EnergyConfig()
     expected = reference.term_value(term, state, obs, model, cfg.sigma_model_m)
-    jitted = _value_of(term)
     with jax.enable_x64(True):
-        value64 = float(jitted(as_float64(state), as_float64(obs), as_float64(model), cfg))
-    value32 = float(jitted(state, obs, model, cfg))
+        value64 = float(jitted(total.TERMS[term])(*as_float64((state, obs, model)), cfg))
+    value32 = float(_value_of(term)(state, obs, model, cfg))
     assert value64 == pytest.approx(expected, rel=1e-9, abs=1e-9)
     assert value32 == pytest.approx(expected, rel=2e-4, abs=2e-5)
 
