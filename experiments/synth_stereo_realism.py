@@ -146,14 +146,23 @@ def main() -> int:
             np.concatenate(
                 [
                     label(colour_disparity(rendered_gt), "rendered ground truth"),
-                    np.zeros_like(fit(demo_left)),
+                    label(
+                        fit(cv2.dilate(colour_disparity(real_gt), np.ones((3, 3), np.uint8))),
+                        "real KITTI 000046 ground truth (projected LiDAR)",
+                    ),
                 ],
                 axis=1,
             ),
         ],
         axis=0,
     )
-    cv2.imwrite(str(args.out / "rendered_vs_real.png"), cv2.cvtColor(panel, cv2.COLOR_RGB2BGR))
+    half = cv2.resize(
+        panel, (panel.shape[1] // 2, panel.shape[0] // 2), interpolation=cv2.INTER_AREA
+    )
+    cv2.imwrite(str(args.out / "rendered_vs_real.png"), cv2.cvtColor(half, cv2.COLOR_RGB2BGR))
+    # one full-resolution crop, so the texture and edges can be judged at the pixel level
+    crop = np.concatenate([rendered_left[100:300, 300:900], fit(demo_left)[100:300, 300:900]], 1)
+    cv2.imwrite(str(args.out / "rendered_vs_real_crop.png"), cv2.cvtColor(crop, cv2.COLOR_RGB2BGR))
 
     d1 = np.array([r["d1_all"] for r in rows])
     d1_support = np.array([r["kitti_support"]["d1_all"] for r in rows])

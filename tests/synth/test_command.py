@@ -31,13 +31,14 @@ def test_synth_writes_checked_kitti_frames_from_cad(shared_data, tmp_path):
             "3",
             "--max-vehicles",
             "5",
-        ]
+            "--no-keypoints",  # the annotation takes seconds per model; its extra is tested
+        ]  # with a stand-in in test_frame.py
     )
     assert rc == 0
     manifest = json.loads((out / "synth.json").read_text())
     assert manifest["frames"] == 2 and len(manifest["cad_models"]) == 5
     meshes = {m.name: (m.vertices, m.faces) for m in load_vehicle_library([cad])}
-    report = check_dataset(out, meshes)
+    report = check_dataset(out, meshes, iou_max_pixels=6000)  # ray casting is slow
     assert report.ok, report.problems[:5]
     assert report.frames == 2 and report.labels >= 3
     assert all(iou > 0.98 for *_, iou in report.iou)

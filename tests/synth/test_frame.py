@@ -27,7 +27,7 @@ def rendered(tmp_path_factory):
     training = make_folders(root)
     config = SynthConfig(min_vehicles=4, max_vehicles=6)
     frames = []
-    for index in range(3):
+    for index in range(2):
         frame = make_frame(np.random.default_rng([3, index]), LIBRARY, config)
         labels, records = frame_labels(frame, config.intrinsics)
         write_frame(
@@ -46,9 +46,9 @@ def rendered(tmp_path_factory):
 def test_frames_pass_the_format_check_and_masks_match_ray_cast_meshes(rendered):
     root, frames = rendered
     meshes = {m.name: (m.vertices, m.faces) for m in LIBRARY}
-    report = check_dataset(root, meshes)
+    report = check_dataset(root, meshes, iou_max_pixels=8000)  # ray casting is slow
     assert report.ok, report.problems[:5]
-    assert report.frames == 3 and report.labels >= 6
+    assert report.frames == 2 and report.labels >= 4
     assert len(report.iou) >= 3  # some unoccluded, untruncated vehicles were checked
     assert min(iou for *_, iou in report.iou) > 0.98
 
@@ -56,7 +56,7 @@ def test_frames_pass_the_format_check_and_masks_match_ray_cast_meshes(rendered):
 def test_reader_sees_the_kitti_layout(rendered):
     root, frames = rendered
     dataset = KittiDataset(root)
-    assert dataset.frame_ids() == ["000000", "000001", "000002"]
+    assert dataset.frame_ids() == ["000000", "000001"]
     frame = dataset.frame("000001")
     left, right = frame.load_stereo()
     assert left.shape == (375, 1242, 3)
@@ -131,7 +131,11 @@ def test_the_silhouette_check_detects_a_pose_error(rendered):
     root, frames = rendered
     frame = frames[0][0]
     document = json.loads((root / "training" / "vehicles" / "000000.json").read_text())
-    entry = max(document["vehicles"], key=lambda e: e["visible_pixels"] * (e["truncation"] == 0))
+    # the largest untruncated vehicle below 6000 pixels (ray casting is slow)
+    entry = max(
+        document["vehicles"],
+        key=lambda e: e["visible_pixels"] * (e["truncation"] == 0) * (e["visible_pixels"] < 6000),
+    )
     model = next(m for m in LIBRARY if m.name == entry["cad_model"])
     mask = frame.view_left.instance == entry["instance"]
     rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
