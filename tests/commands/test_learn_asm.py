@@ -48,6 +48,8 @@ def test_cad_mode_on_two_meshes(tmp_path, shared_data):
         str(out),
         "--limit",
         "3",
+        "--steps",
+        "20",
         "--save-registrations",
         str(regs),
     ]

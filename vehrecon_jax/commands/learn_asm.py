@@ -66,7 +66,7 @@ def register(subparsers) -> None:
         "--steps",
         type=int,
         default=None,
-        help="optimiser steps per registration (default: annotate.DEFAULT_STEPS)",
+        help="optimiser steps of each registration stage (default 150 and 150)",
     )
     parser.add_argument(
         "--limit", type=int, default=None, help="use only the first N CAD models (quick checks)"

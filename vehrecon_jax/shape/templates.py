@@ -271,3 +271,57 @@ def keypoint_dimensions(points: np.ndarray) -> np.ndarray:
     body = np.asarray(points)[..., : topo.N_STATIONS * topo.RING_SIZE, :]
     extent = body.max(axis=-2) - body.min(axis=-2)
     return np.stack([extent[..., 0], extent[..., 1], body[..., 2].max(axis=-1)], axis=-1)
+
+
+def _ring_constants():
+    """Per (station, ring point): y fraction of the half-width (NaN where the greenhouse
+    parameter applies), side sign, and the kind of z (0 sill/bottom, 1 low, 2 belt, 3 top side,
+    4 top centre)."""
+    y = np.zeros((topo.N_STATIONS, topo.RING_SIZE))
+    kind = np.zeros(topo.RING_SIZE, dtype=np.int32)
+    sign = np.zeros(topo.RING_SIZE)
+    for j, (point, side) in enumerate(topo.RING):
+        sign[j] = {"left": 1.0, "right": -1.0, "centre": 0.0}[side]
+        kind[j] = {"bottom": 0, "sill": 0, "low": 1, "belt": 2}.get(
+            point, 3 if side != "centre" else 4
+        )
+    for i, station in enumerate(topo.STATIONS):
+        face = station in ("front_face", "rear_face")
+        hood = station in _HOOD_STATIONS | _TAIL_STATIONS
+        for j, (point, side) in enumerate(topo.RING):
+            value = {"bottom": 0.0, "sill": _SILL_Y, "low": _LOW_Y, "belt": _BELT_Y}.get(point)
+            if value is None:  # top
+                value = 0.0 if side == "centre" else (_HOOD_Y if hood else np.nan)
+            if face:
+                value *= _FACE_Y
+            if point == "belt" and station in ("front_bumper", "rear_bumper"):
+                value = _LIGHT_Y
+            y[i, j] = value
+    return y, sign, kind
+
+
+_RING_Y, _RING_SIGN, _RING_KIND = _ring_constants()
+
+
+def body_keypoints_jax(length, width, height, x, belt, top, clearance, low, greenhouse, crown):
+    """JAX twin of :func:`template_keypoints` for the body keypoints (first 12 x 10 of K):
+    differentiable in every parameter (x: 12 station fractions from the front; belt, top: 12
+    height fractions; clearance in m; low, greenhouse, crown fractions)."""
+    import jax.numpy as jnp
+
+    ring_y = jnp.where(jnp.isnan(_RING_Y), greenhouse, jnp.nan_to_num(_RING_Y))
+    xs = jnp.broadcast_to((0.5 - x)[:, None] * length, ring_y.shape)
+    ys = ring_y * _RING_SIGN[None, :] * 0.5 * width
+    z_kinds = jnp.stack(
+        [
+            jnp.broadcast_to(clearance, belt.shape),
+            jnp.broadcast_to(low * height, belt.shape),
+            belt * height,
+            top * height,
+            jnp.minimum(top + crown, 1.0) * height,
+        ],
+        axis=1,
+    )  # (12, 5)
+    zs = z_kinds[:, _RING_KIND]
+    zs = zs * height / jnp.max(zs)
+    return jnp.stack([xs, ys, zs], axis=-1).reshape(-1, 3)
