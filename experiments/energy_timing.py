@@ -52,7 +52,7 @@ def workload_model():
         return ellipsoid_model(n_vertices=127), "convex-hull ellipsoid (fallback)"
 
 
-def workload(model, n_points=2000, seed=0):
+def workload(model, n_points=2000, seed=0, heatmap_size=56):
     rng = np.random.default_rng(seed)
     rig = StereoRig(721.5, 721.5, 609.6, 172.9, 0.54, np.zeros(3))
     frame = GroundFrame.level(1.65)
@@ -64,8 +64,8 @@ def workload(model, n_points=2000, seed=0):
     pts_c = np.asarray(vehicle_to_camera(frame, jnp.asarray(t), theta, jnp.asarray(pts_v)))
     sigma = np.asarray(depth_sigma(rig, pts_c[:, 2]))
     n_kp = int(model.appearance.shape[0])
-    hm = rng.uniform(0, 1, (2, n_kp, 56, 56))
-    wf = rng.uniform(0, 1, (2, 4, 56, 56))
+    hm = rng.uniform(0, 1, (2, n_kp, heatmap_size, heatmap_size))
+    wf = rng.uniform(0, 1, (2, 4, heatmap_size, heatmap_size))
     obs = make_observation(
         points=pts_c,
         point_sigma=sigma,
@@ -116,14 +116,16 @@ def main():
     parser.add_argument("--terms", default=",".join(total.TERMS))
     parser.add_argument("--grad", action="store_true", help="also time jax.grad of each term")
     parser.add_argument("--wide-vectors", action="store_true", help="prefer 512-bit vectors")
+    parser.add_argument("--heatmap-size", type=int, default=56, help="heatmap side in pixels")
     args = parser.parse_args()
     model, name = workload_model()
-    obs, t, theta = workload(model)
+    obs, t, theta = workload(model, heatmap_size=args.heatmap_size)
     states = particles(args.particles, t, theta, model.n_components)
     cfg = EnergyConfig()
     print(
         f"model: {name}, F={model.faces.shape[0]} faces, K={model.mean.shape[0]} keypoints, "
         f"E={model.edges.shape[0]} edges; P={obs.points.shape[0]}; {args.particles} particles; "
+        f"heatmaps {args.heatmap_size}^2, free-space window {obs.freespace_rho.shape}; "
         f"devices {jax.devices()}"
     )
     print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}; load average before: {os.getloadavg()}")
