@@ -161,6 +161,9 @@ class SMCConfig:
     # Each seed is the first of its own offspring (and s_0^1 the first initial particle), so
     # the population's best energy never increases; False: all offspring are fresh draws.
     keep_seeds: bool = True
+    # 0: the paper's n_b lowest particles as seeds. > 0 (beyond the paper): seeds at least this
+    # far apart (Chebyshev, in units of the current half-widths), keeping distinct modes alive.
+    seed_separation: float = 0.0
     # Optional gradient refinement of the final seeds (beyond the paper; off by default).
     refine: bool = False
     refine_method: str = "adam"  # "adam" | "lbfgs" (both from optax)
@@ -178,6 +181,8 @@ class SMCConfig:
     def __post_init__(self):
         for name in ("n_particles", "n_iterations", "n_seeds", "refine_steps"):
             _positive(name, getattr(self, name))
+        if self.seed_separation < 0:
+            raise ValueError("seed_separation must be >= 0 (0: the paper's lowest-n_b seeds)")
         if self.vehicle_batch_size < 0:
             raise ValueError("vehicle_batch_size must be >= 0 (0: all vehicles at once)")
         if self.n_seeds > self.n_particles:

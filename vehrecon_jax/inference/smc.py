@@ -24,6 +24,12 @@ as the first particle of population 0. Then the best energy of the population ne
 from one iteration to the next, so the final result is never worse than the initial particle.
 With ``keep_seeds = False`` all offspring are fresh draws.
 
+Beyond the paper, ``SMCConfig.seed_separation > 0`` replaces the lowest-n_b seeds by
+:func:`separated_seeds` (lowest energy first, then only particles at least that many half-widths
+away from the seeds chosen so far). Measured on a front/back-ambiguous energy: the paper's
+selection keeps both modes among the seeds to the last iteration in about half of the runs,
+separation 1 in all (``tests/inference/test_smc.py``). Off by default.
+
 Energies enter only through ``energy(state) -> scalar`` (a closure over the observation, built
 by :func:`run_smc` from ``energy_fn(state, obs)``). NaN energies are treated as +inf so that a
 broken particle can never become a seed. Everything here is pure and jittable: the particles are
@@ -178,6 +184,47 @@ def select_seeds(particles: VehicleState, energies, n_seeds: int):
     return jax.tree_util.tree_map(lambda x: x[index], particles), -negated
 
 
+def separated_seeds(
+    particles: VehicleState, energies, n_seeds: int, half_widths: VehicleState, separation: float
+):
+    """Seeds that keep apart (beyond the paper; ``SMCConfig.seed_separation`` > 0).
+
+    Greedy: the lowest-energy particle first; then, each time, the lowest-energy particle whose
+    distance to every seed chosen so far is at least ``separation``, the distance being the
+    largest coordinate difference in units of the current half-widths (Chebyshev; heading
+    difference wrapped). When no particle is that far any more, the lowest-energy particles not
+    yet chosen fill the remaining places. The paper's plain top-n_b selection can hand all seeds
+    to one mode once it leads; this keeps distinct modes among the seeds. Returns seeds and
+    energies in the order chosen.
+    """
+    n_particles = energies.shape[0]
+    widths = jax.tree_util.tree_map(lambda w: jnp.maximum(w, 1e-12), half_widths)
+
+    def distance_to(index):
+        seed = _take(particles, index)
+        dt = jnp.max(jnp.abs(particles.translation - seed.translation) / widths.translation, -1)
+        dh = jnp.abs(wrap_heading(particles.heading - seed.heading)) / widths.heading
+        dg = jnp.max(jnp.abs(particles.shape - seed.shape) / widths.shape, -1, initial=0.0)
+        return jnp.maximum(jnp.maximum(dt, dh), dg)
+
+    def pick(k, carry):
+        chosen, far, unused = carry
+        lowest_far = jnp.argmin(jnp.where(far, energies, jnp.inf))
+        lowest_unused = jnp.argmin(jnp.where(unused, energies, jnp.inf))
+        index = jnp.where(jnp.any(far & unused), lowest_far, lowest_unused)
+        unused = unused.at[index].set(False)
+        far = far & unused & (distance_to(index) >= separation)
+        return chosen.at[k].set(index), far, unused
+
+    start = (
+        jnp.zeros(n_seeds, jnp.int32),
+        jnp.ones(n_particles, bool),
+        jnp.ones(n_particles, bool),
+    )
+    chosen, _, _ = lax.fori_loop(0, n_seeds, pick, start)
+    return _take(particles, chosen), energies[chosen]
+
+
 def _take(particles: VehicleState, index) -> VehicleState:
     return jax.tree_util.tree_map(lambda x: x[index], particles)
 
@@ -241,7 +288,16 @@ def step(key, state: SMCState, energy: Energy, config: SMCConfig) -> SMCState:
 
 
 def _step_from_noise(unit, state: SMCState, energy: Energy, config: SMCConfig):
-    seeds, seed_energies = select_seeds(state.particles, state.energies, config.n_seeds)
+    if config.seed_separation > 0:
+        seeds, seed_energies = separated_seeds(
+            state.particles,
+            state.energies,
+            config.n_seeds,
+            state.half_widths,
+            config.seed_separation,
+        )
+    else:
+        seeds, seed_energies = select_seeds(state.particles, state.energies, config.n_seeds)
     iteration = state.iteration + 1
     widths = interval_half_widths(config, state.particles.shape.shape[-1], iteration)
     particles = offspring_from_noise(unit, seeds, widths, config.keep_seeds)
