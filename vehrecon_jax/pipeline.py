@@ -34,7 +34,9 @@ from vehrecon_jax.geometry.label_pose import state_to_label_pose
 from vehrecon_jax.inference.batching import (
     OBSERVATION_PAD_VALUES,
     OBSERVATION_VARIABLE_AXES,
+    bucket_size,
     infer_vehicles,
+    stack_padded,
 )
 from vehrecon_jax.inference.initialisation import initial_particle
 from vehrecon_jax.shape.model import ShapeModel, synthesize
@@ -416,13 +418,24 @@ class Reconstructor:
         )
 
     def _per_vehicle_terms(self, states: VehicleState, observations) -> list[dict[str, float]]:
-        out = []
-        for i, observation in enumerate(observations):
-            state = jax.tree_util.tree_map(lambda x, i=i: x[i : i + 1], states)
-            batch = jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], observation)
-            values = self._terms_fn(state, batch)
-            out.append({name: float(v[0]) for name, v in values.items()})
-        return out
+        """Unweighted energy terms of each vehicle's estimate, in one call padded to the
+        sampler's buckets (as :func:`infer_vehicles` pads), so that it compiles once per
+        bucket rather than once per vehicle point count."""
+        smc = self.config.smc
+        batch, n_vehicles = stack_padded(
+            observations,
+            OBSERVATION_VARIABLE_AXES,
+            smc.point_buckets,
+            smc.vehicle_buckets,
+            OBSERVATION_PAD_VALUES,
+        )
+        n_padded = bucket_size(n_vehicles, smc.vehicle_buckets)
+        padded_states = jax.tree_util.tree_map(
+            lambda x: np.concatenate([np.asarray(x)] + [np.asarray(x)[:1]] * (n_padded - len(x))),
+            states,
+        )
+        values = jax.device_get(self._terms_fn(padded_states, batch))
+        return [{name: float(v[i]) for name, v in values.items()} for i in range(n_vehicles)]
 
     def _estimates(self, result, terms, detections, observations, layout, rig, image_shape):
         model = self.model

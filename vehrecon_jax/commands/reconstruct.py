@@ -5,7 +5,11 @@ Writes, per frame, ``OUT/label_2/<id>.txt`` (KITTI label_2 rows with score) and
 ``--resume`` skips frames whose two files exist. A frame that fails (unreadable image, bad calib,
 ...) is logged with its file and the problem, recorded in ``OUT/failures.json``, and the run goes
 on. Each frame's PRNG key is derived from the seed and the frame id, so results do not depend on
-which frames run, in which order, or whether the run was resumed.
+which frames run, in which order, on which worker, or whether the run was resumed.
+
+``--workers N`` spreads the frames over a local Dask cluster of N worker processes and
+``--scheduler ADDRESS`` over an existing Dask cluster (:mod:`vehrecon_jax.distributed`); the
+outputs are the serial run's, and each worker process compiles once.
 """
 
 from __future__ import annotations
@@ -50,6 +54,20 @@ def register(subparsers) -> None:
     parser.add_argument("--seed", type=int, help="PRNG seed (overrides the config's)")
     parser.add_argument("--resume", action="store_true", help="skip frames already written")
     parser.add_argument("--pictures", action="store_true", help="also write overlays (PNG)")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="run the frames on a local Dask cluster of N worker processes (default: serial, "
+        "in this process)",
+    )
+    where.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run the frames on the Dask cluster of this scheduler (e.g. tcp://host:8786); "
+        "ROOT, OUT and the config's paths must be the same files on every worker",
+    )
     parser.set_defaults(run=run)
 
 
@@ -190,9 +208,77 @@ def write_pictures(reconstructor, result, left, prefix: Path) -> None:
     )
 
 
-def run(args: argparse.Namespace) -> int:
-    from vehrecon_jax.pipeline import reconstructor_for
+def reconstruct_frame_task(
+    root: str | Path, frame_id: str, config: Config, out: str | Path, pictures: bool
+) -> dict:
+    """One frame, in whichever process runs it: reconstruct it and write its outputs.
 
+    The Reconstructor comes from :func:`vehrecon_jax.pipeline.reconstructor_for` (one per config
+    and process, so a process compiles once for a whole run). Returns ``{"frame", "ok": True,
+    "vehicles", "seconds", "pid", "reconstructors"}`` (the last: how many Reconstructors this
+    process holds, 1 for a run of one config), or ``{"frame", "ok": False, "problem"}`` for a
+    frame whose input is bad; anything else raises.
+    """
+    import os
+
+    from vehrecon_jax import pipeline
+
+    reconstructor = pipeline.reconstructor_for(config)
+    try:
+        frame = KittiDataset(root).frame(frame_id)
+        summary = process_frame(reconstructor, frame, config, Path(out), pictures)
+    except FRAME_FAILURES as exc:
+        log.error("frame %s failed: %s", frame_id, exc)
+        return {"frame": frame_id, "ok": False, "problem": str(exc)}
+    return {
+        "frame": frame_id,
+        "ok": True,
+        **summary,
+        "pid": os.getpid(),
+        "reconstructors": len(pipeline._DEFAULT_RECONSTRUCTORS),
+    }
+
+
+#: Exceptions that mean "this frame's input is bad": recorded in failures.json, the run goes on.
+FRAME_FAILURES = (InputError, OSError, ValueError)
+
+
+def _frame_results(args: argparse.Namespace, config: Config, dataset: KittiDataset, todo):
+    """Yields each frame's task result: serially here, or from Dask workers."""
+    if args.workers is None and args.scheduler is None:
+        for frame_id in todo:
+            yield reconstruct_frame_task(dataset.root, frame_id, config, args.out, args.pictures)
+        return
+    from vehrecon_jax.distributed import dask_client, reconstruct_frames_distributed
+
+    if args.workers is not None and args.workers < 1:
+        raise InputError("--workers", f"must be at least 1, got {args.workers}")
+    if not logging.getLogger().isEnabledFor(logging.DEBUG):
+        # the in-process scheduler's connection chatter, unless -v
+        logging.getLogger("distributed").setLevel(logging.WARNING)
+    frames_of_worker: dict[int, list[str]] = {}
+    reconstructors_of_worker: dict[int, int] = {}
+    with dask_client(args.workers, args.scheduler) as client:
+        for result in reconstruct_frames_distributed(
+            client, dataset.root, todo, config, args.out, args.pictures
+        ):
+            if result["ok"]:
+                frames_of_worker.setdefault(result["pid"], []).append(result["frame"])
+                reconstructors_of_worker[result["pid"]] = result["reconstructors"]
+            yield result
+    for pid, frames in sorted(frames_of_worker.items()):
+        log.info(
+            "worker process %d: %d frames (%s), %d Reconstructor(s) built",
+            pid,
+            len(frames),
+            ",".join(sorted(frames)),
+            reconstructors_of_worker[pid],
+        )
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.workers is not None and args.workers < 1:
+        raise InputError("--workers", f"must be at least 1, got {args.workers}")
     config = resolve_config(args)
     dataset = KittiDataset(args.root)
     ids = args.frames.split(",") if args.frames else dataset.frame_ids()
@@ -204,19 +290,16 @@ def run(args: argparse.Namespace) -> int:
     todo = [i for i in ids if not (args.resume and all(p.is_file() for p in frame_outputs(out, i)))]
     if len(todo) < len(ids):
         log.info("resuming: %d of %d frames already done", len(ids) - len(todo), len(ids))
-    reconstructor = reconstructor_for(config)
     failures, done, vehicles, seconds = {}, 0, 0, 0.0
-    for frame_id in tqdm(todo, desc="frames", unit="frame", disable=None):
-        try:
-            frame = dataset.frame(frame_id)
-            summary = process_frame(reconstructor, frame, config, out, args.pictures)
-        except (InputError, OSError, ValueError) as exc:
-            failures[frame_id] = str(exc)
-            log.error("frame %s failed: %s", frame_id, exc)
+    results = _frame_results(args, config, dataset, todo)
+    for result in tqdm(results, total=len(todo), desc="frames", unit="frame", disable=None):
+        if not result["ok"]:
+            failures[result["frame"]] = result["problem"]
             continue
         done += 1
-        vehicles += summary["vehicles"]
-        seconds += summary["seconds"]
+        vehicles += result["vehicles"]
+        seconds += result["seconds"]
+    failures = {frame_id: failures[frame_id] for frame_id in todo if frame_id in failures}
     previous = {}
     failures_path = out / "failures.json"
     if args.resume and failures_path.is_file():
