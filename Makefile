@@ -5,8 +5,8 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
-# Single-threaded BLAS/XLA pools fight less with the two cores of these machines.
-export XLA_FLAGS ?= --xla_cpu_multi_thread_eigen=true
+# Wider vectors: about +25% on the 3D term on these AVX-512 machines (docs/benchmarks.md).
+export XLA_FLAGS ?= --xla_cpu_prefer_vector_width=512
 export PYTHONHASHSEED := 0
 
 .PHONY: demo test bench lint clean venv elas
@@ -26,8 +26,11 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q -p no:cacheprovider tests; rc=$$?; \
 	  if [ $$rc -eq 5 ]; then echo "no tests collected"; exit 0; fi; exit $$rc
 
+# 512-bit vectors for XLA's CPU code on AVX-512 machines (DESIGN.md: 3D term 3,700 -> 4,700
+# particles/s); the flags in effect are recorded in the JSON.
 bench: $(STAMP)
-	$(BIN)/vehrecon bench --json docs/benchmarks.json
+	XLA_FLAGS="$(XLA_FLAGS) --xla_cpu_prefer_vector_width=512" $(BIN)/vehrecon bench \
+	  --json docs/benchmarks.json --markdown docs/benchmarks.md --plots docs/bench
 
 lint: $(STAMP)
 	$(BIN)/ruff check vehrecon_jax tests experiments

@@ -40,3 +40,11 @@ def test_elevation_decreases_with_distance():
     near = float(viewpoint.viewpoint_elevation(np.array([5.0, 0.0]), 1.65))
     far = float(viewpoint.viewpoint_elevation(np.array([40.0, 0.0]), 1.65))
     assert near == pytest.approx(np.arctan2(1.65, 5.0), rel=1e-5) and far < near
+
+
+def test_finite_gradient_at_the_camera_foot():
+    import jax
+
+    grad = jax.grad(lambda t: viewpoint.viewpoint_azimuth(t, 0.3))(jax.numpy.zeros(2))
+    assert np.all(np.isfinite(np.asarray(grad)))
+    assert float(viewpoint.ray_azimuth(np.zeros(2))) == 0.0

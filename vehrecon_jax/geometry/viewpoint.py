@@ -20,8 +20,16 @@ import jax.numpy as jnp
 
 
 def ray_azimuth(translation):
-    """``rho``: azimuth in G of the ray from the camera foot to the vehicle position."""
-    return jnp.arctan2(translation[..., 1], translation[..., 0])
+    """``rho``: azimuth in G of the ray from the camera foot to the vehicle position.
+
+    At the camera foot itself (t = 0) the azimuth is undefined; it is taken as 0 there, with a
+    zero (not NaN) gradient (double-``where``: the arguments are replaced before ``arctan2``).
+    """
+    x, y = translation[..., 0], translation[..., 1]
+    degenerate = (x * x + y * y) < 1e-12
+    safe_x = jnp.where(degenerate, 1.0, x)
+    safe_y = jnp.where(degenerate, 0.0, y)
+    return jnp.where(degenerate, 0.0, jnp.arctan2(safe_y, safe_x))
 
 
 def viewpoint_azimuth(translation, heading):
