@@ -11,6 +11,7 @@ import math
 
 import pytest
 
+from vehrecon_jax.benchmark.report import BEGIN, END, PLOTS, render_section, write_plots
 from vehrecon_jax.benchmark.suite import TARGETS, BenchSettings, as_json_ready, run_benchmark
 from vehrecon_jax.energy import total
 
@@ -106,3 +107,14 @@ def test_memory_machine_and_targets(results):
     assert results["targets"]["3d_particles_per_s"]["measured"] == pytest.approx(
         results["terms"]["3d"]["particles_per_s"]
     )
+
+
+def test_markdown_and_plots_are_generated_from_the_results(results, tmp_path):
+    section = render_section(results, "bench")
+    assert section.startswith(BEGIN) and section.rstrip().endswith(END)
+    assert results["command"] in section
+    for name in results["terms"]:
+        assert f"| {name} |" in section
+    written = write_plots(results, tmp_path)
+    assert sorted(p.name for p in written) == sorted(PLOTS.values())
+    assert all(p.stat().st_size > 1000 for p in written)

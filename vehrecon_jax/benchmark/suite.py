@@ -77,6 +77,7 @@ class BenchSettings:
     smc_budget_s: float = 30.0  # per variant: fewer timed sampler runs when they are slow
     points_sweep: tuple[int, ...] = (250, 500, 1000, 2000, 4000, 8000)
     faces_sweep: tuple[int, ...] = (59, 118, 236, 472, 944)
+    position_window_sweep: tuple[int, ...] = (12, 24, 48)
     vehicles_sweep: tuple[int, ...] = (1, 2, 4, 8)
     # The frame sweep runs the sampler 2 x (1 + 2 + 4 + 8) times; with the Full energy that
     # would not fit the 10 minutes of `make bench` (see docs/benchmarks.md), so it uses base_s.
@@ -124,6 +125,7 @@ class BenchSettings:
             smc_repeats=1,
             points_sweep=(16, 24),
             faces_sweep=(59, 236),
+            position_window_sweep=(4,),
             vehicles_sweep=(1, 2),
             broadcast_particles=4,
             reference_budget_s=0.0,
@@ -321,8 +323,9 @@ def bench_baselines(workload, settings: BenchSettings, cfg: EnergyConfig, values
     baselines.trimesh_3d(baselines.particle(states, 0), obs_np, model_np)  # warm-up: imports
 
     timing, peak = time_host_per_item(
-        trimesh_call, min(n_available, settings.trimesh_particles), math.inf
+        trimesh_call, min(n_available, settings.trimesh_particles), math.inf, trace_memory=True
     )
+    del computed[0]  # the value of the untimed call under tracemalloc
     out["trimesh_3d"] = _host_entry(timing, peak, computed, values.get("3d"))
     _log(f"trimesh 3d {out['trimesh_3d']['particles_per_s']:10.1f} particles/s")
 
@@ -348,7 +351,7 @@ def _agreement(baseline_values, jax_values) -> dict:
     return {"max_relative_difference": float(np.max(np.abs(mine - baseline_values) / scale))}
 
 
-def _host_entry(timing, peak_bytes: int, computed, jax_values) -> dict:
+def _host_entry(timing, peak_bytes: int | None, computed, jax_values) -> dict:
     entry = {
         "particles_per_s": 1.0 / timing.seconds,
         "particles_per_cpu_s": 1.0 / timing.cpu_seconds if timing.cpu_seconds else None,
@@ -398,6 +401,16 @@ def _pair_loop_3d(state, obs, model):
     return nearest_faces(points, tri)
 
 
+def _overlaps_position(state, obs, model):
+    """The position prior's cell overlaps alone (the model's ground box against every cell)."""
+    from vehrecon_jax.energy.freespace import ground_box
+    from vehrecon_jax.geometry.polygon import grid_overlaps
+
+    box, _ = ground_box(state, model)
+    shape = obs.freespace_rho.shape
+    return grid_overlaps(box, obs.freespace_origin, obs.freespace_cell_size, shape)
+
+
 def bench_profile(
     workload, settings: BenchSettings, cfg: EnergyConfig, terms: dict, variants: dict
 ) -> dict:
@@ -426,6 +439,33 @@ def bench_profile(
                 "images_share": timing.seconds / terms["wireframe"]["seconds"],
                 "term_xla_temp_bytes": terms["wireframe"]["xla_temp_bytes"],
             }
+    if "position" in terms:
+        fn = jax.vmap(functools.partial(_overlaps_position, model=model), in_axes=(0, None))
+        timing = time_jitted(fn, states, obs, repeats=settings.repeats)
+        gx, gy = obs.freespace_rho.shape
+        out["position"] = {
+            "grid_overlaps_seconds": timing.seconds,
+            "term_seconds": terms["position"]["seconds"],
+            "grid_overlaps_share": timing.seconds / terms["position"]["seconds"],
+            "quadrant_clips_per_particle": (gx + 1) * (gy + 1),
+            "quadrant_clips_per_s": (gx + 1) * (gy + 1) * settings.n_particles / timing.seconds,
+            "term_xla_temp_bytes": terms["position"]["xla_temp_bytes"],
+            "window_sweep": [],
+        }
+        term = vmapped(total.TERMS["position"], model, cfg)
+        for window in settings.position_window_sweep:
+            w = build_workload(
+                model,
+                n_points=16,
+                n_particles=settings.n_particles,
+                heatmap_size=settings.heatmap_size,
+                window=window,
+                seed=settings.seed,
+            )
+            sweep = time_jitted(term, w.particles, w.obs, repeats=settings.repeats)
+            out["position"]["window_sweep"].append(
+                {"window": window, **_throughput(sweep, settings.n_particles)}
+            )
     for name, entry in variants.items():
         parts = {t: terms[t]["seconds"] for t in entry["terms"] if t in terms}
         if len(parts) != len(entry["terms"]):
@@ -439,9 +479,7 @@ def bench_profile(
     return out
 
 
-def bench_scaling(
-    model, settings: BenchSettings, cfg: EnergyConfig, energy_fns: EnergyFns
-) -> dict:
+def bench_scaling(model, settings: BenchSettings, cfg: EnergyConfig, energy_fns: EnergyFns) -> dict:
     """3D-term throughput vs P and vs the number of faces; seconds per frame vs vehicles."""
     out = {"points": [], "faces": [], "vehicles": []}
     fn = vmapped(point_to_mesh_huber, model, cfg)
@@ -594,7 +632,7 @@ def run_benchmark(
         "baseline_tracemalloc_peak_bytes": {
             k: v.get("tracemalloc_peak_bytes")
             for k, v in results["baselines"].items()
-            if "tracemalloc_peak_bytes" in v
+            if v.get("tracemalloc_peak_bytes") is not None
         },
     }
     results["targets"] = _targets(results)

@@ -114,27 +114,36 @@ def _repeat(call, repeats: int, compile_seconds: float, temp_bytes, budget_s=mat
 
 
 def time_host_per_item(
-    call: Callable[[int], object], n_items: int, budget_s: float, min_items: int = 1
-) -> tuple[Timing, int]:
+    call: Callable[[int], object],
+    n_items: int,
+    budget_s: float,
+    min_items: int = 1,
+    trace_memory: bool = False,
+) -> tuple[Timing, int | None]:
     """Median seconds of ``call(i)`` over items i = 0, 1, ... until ``n_items`` or the budget.
 
     For slow host baselines (one particle per call): at least ``min_items`` calls, then as many
-    as fit into ``budget_s``. Also returns tracemalloc's peak (bytes) over those calls.
+    as fit into ``budget_s``. With ``trace_memory``, one extra untimed call under tracemalloc
+    gives the peak of Python allocations (bytes; None without): tracing slows allocation-heavy
+    Python several-fold, so it never runs during the timed calls.
     """
-    tracemalloc.start()
+    peak = None
+    if trace_memory:
+        tracemalloc.start()
+        try:
+            call(0)
+            _, peak = tracemalloc.get_traced_memory()
+        finally:
+            tracemalloc.stop()
     walls, cpus = [], []
     begin = time.perf_counter()
-    try:
-        for index in range(n_items):
-            wall, cpu = time.perf_counter(), time.process_time()
-            call(index)
-            cpus.append(time.process_time() - cpu)
-            walls.append(time.perf_counter() - wall)
-            if index + 1 >= min_items and time.perf_counter() - begin > budget_s:
-                break
-        _, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
+    for index in range(n_items):
+        wall, cpu = time.perf_counter(), time.process_time()
+        call(index)
+        cpus.append(time.process_time() - cpu)
+        walls.append(time.perf_counter() - wall)
+        if index + 1 >= min_items and time.perf_counter() - begin > budget_s:
+            break
     timing = Timing(
         seconds=statistics.median(walls),
         cpu_seconds=statistics.median(cpus),
@@ -143,7 +152,7 @@ def time_host_per_item(
         all_seconds=tuple(walls),
         temp_bytes=None,
     )
-    return timing, int(peak)
+    return timing, peak
 
 
 def peak_rss_bytes() -> int:
