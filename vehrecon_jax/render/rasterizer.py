@@ -182,12 +182,17 @@ def rasterize(
         inv_z = 1.0 / face_z[ids][row_tri]  # (R, 3)
         slope = np.einsum("rk,rk->r", c[:, :, 0], inv_z)
         intercept = np.einsum("rk,rk->r", c[:, :, 1] * row_y[:, None] + c[:, :, 2], inv_z)
-        frag_row = np.repeat(np.arange(row_tri.size), span)
-        start = np.cumsum(span) - span
-        u = x_lo[frag_row] + (np.arange(total) - start[frag_row])
-        frag_pixels = [row_y.astype(np.int64)[frag_row] * width + u.astype(np.int64)]
-        frag_inv = [(slope[frag_row] * u + intercept[frag_row]).astype(np.float32)]
-        frag_face = [ids[row_tri[frag_row]]]
+        # int32 / float32 from here on: fragments are the largest arrays of a frame
+        frag_row = np.repeat(np.arange(row_tri.size, dtype=np.int32), span)
+        start = (np.cumsum(span) - span - x_lo).astype(np.int32)  # u = x_lo + (i - start)
+        u = np.arange(total, dtype=np.int32) - start[frag_row]
+        row_pixel = (row_y.astype(np.int32) * width)[frag_row]
+        frag_pixels = [row_pixel + u]
+        # 1/z relative to the row's first pixel keeps float32 exact enough
+        first = (slope * x_lo + intercept).astype(np.float32)
+        offset_u = (u - x_lo.astype(np.int32)[frag_row]).astype(np.float32)
+        frag_inv = [first[frag_row] + slope.astype(np.float32)[frag_row] * offset_u]
+        frag_face = [ids.astype(np.int32)[row_tri[frag_row]]]
     if not frag_pixels:
         return empty
     pixels = np.concatenate(frag_pixels)
@@ -205,16 +210,18 @@ def rasterize(
     weights = np.zeros((n_pixels, 3), dtype=np.float32)
     depth = np.full(n_pixels, np.inf, dtype=np.float32)
     if drawn.size:
-        # b_k(p) = A_k (u - u_0) + B_k (v - v_0) + [k == 0]: relative to corner 0, exact in float32
-        f = face_buffer[drawn]
-        slopes = coeffs[:, :, :2].astype(np.float32)[f]  # (P, 3, 2)
-        corner = uv[:, 0, :].astype(np.float32)[f]  # (P, 2)
-        du = (drawn % width).astype(np.float32) - corner[:, 0]
-        dv = (drawn // width).astype(np.float32) - corner[:, 1]
-        screen = slopes[:, :, 0] * du[:, None] + slopes[:, :, 1] * dv[:, None]
+        # b_k(p) = A_k (u - u_0) + B_k (v - v_0) + [k == 0]: relative to corner 0, exact in float32;
+        # one gather of a per-face table (A_k, B_k, u_0, v_0, 1/z_k)
+        table = np.concatenate(
+            [coeffs[:, :, 0], coeffs[:, :, 1], uv[:, 0, :], 1.0 / face_z], axis=1
+        ).astype(np.float32)
+        per_pixel = np.take(table, face_buffer[drawn], axis=0)  # (P, 11)
+        du = (drawn % width).astype(np.float32) - per_pixel[:, 6]
+        dv = (drawn // width).astype(np.float32) - per_pixel[:, 7]
+        screen = per_pixel[:, 0:3] * du[:, None] + per_pixel[:, 3:6] * dv[:, None]
         screen[:, 0] += 1.0
         np.clip(screen, 0.0, 1.0, out=screen)
-        persp = screen * (1.0 / face_z).astype(np.float32)[f]
+        persp = screen * per_pixel[:, 8:11]
         total = persp[:, 0] + persp[:, 1] + persp[:, 2]  # (explicit: small-axis sums are slow)
         total = np.where(total > 0, total, np.float32(1.0))
         weights[drawn] = persp / total[:, None]

@@ -275,7 +275,12 @@ def render_view(
             texture = np.where(uses, sampled, texture)
     albedo = scene.colour[mat] * np.clip(1.0 + scene.amplitude[mat] * texture, 0.05, 2.0)[..., None]
     diffuse = albedo * (scene.ambient + (1.0 - scene.ambient) * n_dot_l)[..., None]
-    specular = scene.specular[mat] * n_dot_h ** scene.shininess[mat]
+    specular = np.zeros(face.shape, dtype=np.float32)
+    shiny = np.flatnonzero(drawn.reshape(-1) & (scene.specular[mat].reshape(-1) > 0))
+    flat_mat = mat.reshape(-1)[shiny]
+    specular.reshape(-1)[shiny] = (
+        scene.specular[flat_mat] * n_dot_h.reshape(-1)[shiny] ** scene.shininess[flat_mat]
+    )
 
     rows = np.linspace(0.0, 1.0, height, dtype=np.float32)[:, None, None]
     sky = (1.0 - rows) * scene.sky_top + rows * scene.sky_horizon  # (H, 1, 3)
