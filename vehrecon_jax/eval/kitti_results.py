@@ -197,6 +197,7 @@ class _MatchedVehicles:
     velodyne_rmse: list = dataclasses.field(default_factory=list)
     type_rank: list = dataclasses.field(default_factory=list)  # None where not available
     keypoint_rms: list = dataclasses.field(default_factory=list)  # NaN where not available
+    rows: list = dataclasses.field(default_factory=list)  # (frame id, pred row, ref row)
 
 
 def _type_rank(pred_extra: dict | None, ref_extra: dict | None, where: Path | None) -> int | None:
@@ -240,8 +241,13 @@ def evaluate_pairs(
     box_margin_m: float = 0.0,
     sigma_disparity_px: float = SIGMA_DISPARITY_PX,
     pose_types: Sequence[str] = DEFAULT_POSE_TYPES,
+    per_vehicle: bool = False,
 ) -> dict:
-    """Every metric, one summary per difficulty (module docstring); JSON-ready."""
+    """Every metric, one summary per difficulty (module docstring); JSON-ready.
+
+    ``per_vehicle=True`` adds ``results["vehicles"]``: one record per matched pair (frame, rows,
+    distance, errors, Velodyne RMSE, difficulty flags), e.g. for error-vs-distance figures.
+    """
     pose_types = tuple(t.lower() for t in pose_types)
     unknown = set(pose_types) - set(MATCH_TYPES)
     if unknown:
@@ -269,6 +275,7 @@ def evaluate_pairs(
         if not matches:
             continue
         preds = [pair.predictions[p] for p, _ in matches]
+        matched.rows.extend((pair.frame_id, p, r) for p, r in matches)
         refs = [pair.references[r] for _, r in matches]
         centre = (0.0, 0.0, 0.0) if pair.calib is None else -np.asarray(pair.calib.rig.offset)
         errors = position_errors(
@@ -337,6 +344,20 @@ def evaluate_pairs(
             sigma_disparity_px,
         )
         results[d] = summary
+    if per_vehicle:
+        results["vehicles"] = [
+            {
+                "frame": frame_id,
+                "pred_row": pred_row,
+                "ref_row": ref_row,
+                "distance_m": float(matched.distance[i]),
+                "position_error_m": float(matched.position[i]),
+                "heading_error_deg": float(matched.heading_deg[i]),
+                "velodyne_rmse_m": matched.velodyne_rmse[i],
+                **{d: bool(matched.in_level[d][i]) for d in DIFFICULTIES},
+            }
+            for i, (frame_id, pred_row, ref_row) in enumerate(matched.rows)
+        ]
     results["settings"] = {
         "frames": len(pairs),
         "match_iou": match_iou,
