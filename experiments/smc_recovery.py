@@ -1,0 +1,110 @@
+"""Pose recovery of the sampler on observations generated from the shape model itself.
+
+The scenes of ``tests/inference/synthetic_scene.py`` (seeds 0..N-1), initial particles from
+``initial_particle`` with every second heading turned by 180 degrees, all vehicles in one
+``infer_vehicles`` call at the paper's settings. Prints, per variant, the position and heading
+errors, the estimate's energy and the energy at the true state.
+
+    .venv/bin/python experiments/smc_recovery.py --variants full,base
+    .venv/bin/python experiments/smc_recovery.py --variants full --wireframes --refine
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from tests.inference import synthetic_scene  # noqa: E402
+from vehrecon_jax.config import EnergyConfig, SMCConfig  # noqa: E402
+from vehrecon_jax.energy.total import make_energy_fn  # noqa: E402
+from vehrecon_jax.inference.batching import (  # noqa: E402
+    OBSERVATION_PAD_VALUES,
+    OBSERVATION_VARIABLE_AXES,
+    infer_vehicles,
+)
+from vehrecon_jax.inference.initialisation import initial_particle  # noqa: E402
+from vehrecon_jax.inference.smc import wrap_heading  # noqa: E402
+from vehrecon_jax.shape.asset import load_shape_model  # noqa: E402
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--variants", default="full,base")
+    parser.add_argument("--scenes", type=int, default=10)
+    parser.add_argument("--wireframes", action="store_true", help="exact-model wireframe maps")
+    parser.add_argument("--refine", action="store_true", help="optax refinement of the seeds")
+    parser.add_argument("--seed-separation", type=float, default=0.0)
+    parser.add_argument("--key", type=int, default=0)
+    args = parser.parse_args()
+
+    model = load_shape_model()
+    scenes = [
+        synthetic_scene.make_scene(model, s, wireframes=args.wireframes) for s in range(args.scenes)
+    ]
+    initials = []
+    for i, scene in enumerate(scenes):
+        obs = scene.observation
+        particle = initial_particle(
+            np.asarray(obs.points),
+            np.asarray(obs.viewpoint_probs),
+            np.asarray(obs.type_probs),
+            np.asarray(model.type_modes),
+            mask=np.asarray(obs.point_mask),
+            ground=synthetic_scene.FRAME,
+        )
+        if i % 2:
+            particle = particle._replace(heading=wrap_heading(particle.heading + jnp.pi))
+        initials.append(particle)
+    truth_t = np.stack([np.asarray(s.truth.translation) for s in scenes])
+    truth_h = np.array([float(s.truth.heading) for s in scenes])
+    smc = SMCConfig(
+        vehicle_buckets=(args.scenes,),
+        vehicle_batch_size=5,
+        refine=args.refine,
+        seed_separation=args.seed_separation,
+    )
+    for variant in args.variants.split(","):
+        energy_fn = make_energy_fn(model, EnergyConfig(variant=variant))
+        started = time.perf_counter()
+        result = infer_vehicles(
+            jax.random.key(args.key),
+            initials,
+            [s.observation for s in scenes],
+            energy_fn,
+            smc,
+            OBSERVATION_VARIABLE_AXES,
+            pad_values=OBSERVATION_PAD_VALUES,
+        )
+        jax.block_until_ready(result)
+        seconds = time.perf_counter() - started
+        energy = jax.jit(energy_fn)
+        t_error = np.linalg.norm(np.asarray(result.estimate.translation) - truth_t, axis=1)
+        h_error = np.degrees(np.abs(np.asarray(wrap_heading(result.estimate.heading - truth_h))))
+        row = {
+            "variant": variant,
+            "wireframes": args.wireframes,
+            "refine": args.refine,
+            "seconds_incl_compile": round(seconds, 1),
+            "t_error_m": np.round(t_error.astype(float), 3).tolist(),
+            "heading_error_deg": np.round(h_error.astype(float), 1).tolist(),
+            "within_0.25m": int(np.sum(t_error < 0.25)),
+            "within_0.5m": int(np.sum(t_error < 0.5)),
+            "within_5deg": int(np.sum(h_error < 5)),
+            "energy": np.round(np.asarray(result.energy, float), 2).tolist(),
+            "energy_at_truth": [round(float(energy(s.truth, s.observation)), 2) for s in scenes],
+        }
+        print(json.dumps(row))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
