@@ -12,7 +12,8 @@ For a true state s* = (t*, theta*, gamma*) of the model M:
   images, over the detection boxes (the projected model's bounding boxes).
 - Wireframe heatmaps (optional, else zeros): per side, the visible edges of that side blurred
   as the energy blurs them (``f sigma_M / Z`` pixels, sigma_M = 0.1 m). Then E_W has a needle
-  at s* (BC = 1), which 2,200 uniform samples rarely hit (measured: 6/10 within 0.25 m).
+  at s* (BC = 1), which 2,200 uniform samples often miss (measured: 6/10 within 0.25 m;
+  with the optional gradient refinement 8/10, see ``vehrecon_jax/inference/refine.py``).
 - Free space: road points on a grid in front of the camera, dropped where the vehicle hides
   them (ray hits the mesh) or stands on them, plus the vehicle points as object points, counted
   into the free-space grid of :mod:`vehrecon_jax.stereo.freespace`, cut to a window.
