@@ -61,13 +61,19 @@ def render_section(results: dict, plots_dir: str | None = None) -> str:
         "`docs/benchmarks.json`, which holds more (all repeats, CPU times, memory). "
         f"Run {results['started_utc']} -- {results['finished_utc']} "
         f"({results['total_seconds']:.0f} s in all) on {machine['cpu']} "
-        f"({machine['cpus_available']} cores available, flags {', '.join(machine['cpu_flags'])}), "
+        f"({machine['cpus_available']} cores available, flags {', '.join(machine['cpu_flags'])}, "
+        f"caches {_caches_text(machine)}), "
         f"jax {machine['jax']} on {', '.join(machine['jax_devices'])}, "
         f"`XLA_FLAGS={machine['xla_flags']}`. Load average (1/5/15 min) "
         f"{_load(machine.get('load_average_start'))} at the start and "
-        f"{_load(machine.get('load_average_end'))} at the end: above the 2 cores, other jobs "
-        "shared the machine and wall-clock figures are inflated (the JSON's `cpu_seconds` are "
-        "less so).",
+        f"{_load(machine.get('load_average_end'))} at the end"
+        + (
+            f": above the {machine['cpus_available']} cores, other jobs shared the machine and "
+            "wall-clock figures are inflated (the JSON's `cpu_seconds` are less so)."
+            if _loaded(machine)
+            else f": at most the {machine['cpus_available']} cores, the machine was not shared "
+            "beyond that."
+        ),
         "",
         f"Workload: the learned shape model ({workload['n_faces']} faces, "
         f"{workload['n_keypoints']} keypoints, {workload['n_edges']} wireframe edges, "
@@ -217,6 +223,54 @@ def render_section(results: dict, plots_dir: str | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _window_sweep_text(rows: list, l2: str = "--") -> str:
+    """The position prior vs the free-space window: time and scratch against the cell count."""
+    if not rows:
+        return ""
+    parts = [
+        f"{r['window']} x {r['window']}: {_num(r['particles_per_s'])} particles/s, "
+        f"{_mb(r['xla_temp_bytes'])} MB scratch"
+        for r in rows
+    ]
+    pairs = list(zip(rows, rows[1:], strict=False))
+    steps = [
+        f"{(b['window'] / a['window']) ** 2:.0f}x the cells cost "
+        f"{b['seconds'] / a['seconds']:.1f}x the time ({a['window']} -> {b['window']})"
+        for a, b in pairs
+    ]
+    superlinear = any(
+        b["seconds"] / a["seconds"] > 1.5 * (b["window"] / a["window"]) ** 2 for a, b in pairs
+    )
+    return (
+        " The same term on smaller windows: "
+        + "; ".join(parts)
+        + (": " + ", ".join(steps) if steps else "")
+        + (
+            f" -- faster than the cell count while the scratch grows past the L2 cache "
+            f"({l2} per core): the per-cell clipping temporaries, not the arithmetic, set the "
+            "cost."
+            if superlinear
+            else "."
+        )
+    )
+
+
+def _loaded(machine: dict) -> bool:
+    """Whether the 1-minute load average exceeded the cores at the start or the end."""
+    cores = machine.get("cpus_available") or 1
+    loads = [
+        values[0]
+        for values in (machine.get("load_average_start"), machine.get("load_average_end"))
+        if values
+    ]
+    return any(load > cores for load in loads)
+
+
+def _caches_text(machine: dict) -> str:
+    caches = machine.get("caches_per_core") or {}
+    return ", ".join(f"{k} {v}" for k, v in caches.items()) or "--"
+
+
 def _ratio(part, whole) -> str:
     return f"{part / whole:.3f}x" if part is not None and whole else "--"
 
@@ -315,8 +369,13 @@ def _profile_lines(results: dict) -> list[str]:
             f"pair, {100 * limit.get('fraction_of_matmul', 0):.0f} % of the matmul FLOP rate. "
             f"XLA scratch of the whole term is {_mb(scratch)} MB "
             f"({_ratio(scratch, pair_array)} of one float32 particles x P x F array, "
-            f"{_mb(pair_array)} MB): the pairs are never stored, so the loop is bound by "
-            "vector arithmetic (FLOPs plus the other ops), not by memory."
+            f"{_mb(pair_array)} MB): "
+            + (
+                "the pairs are never stored, so the loop is bound by vector arithmetic (FLOPs "
+                "plus the other ops), not by memory."
+                if scratch is not None and scratch < 0.1 * pair_array
+                else "a large part of the pairs is stored."
+            )
         )
     if "wireframe" in profile:
         entry = profile["wireframe"]
@@ -348,15 +407,9 @@ def _profile_lines(results: dict) -> list[str]:
             f"{_ms(entry['term_seconds'])} ms ({100 * entry['grid_overlaps_share']:.0f} %), "
             f"{entry['quadrant_clips_per_s'] / 1e6:.1f} M quadrant areas/s; XLA scratch "
             f"{_mb(entry['term_xla_temp_bytes'])} MB per call."
-            + (
-                " The term's throughput vs the window (cells per side): "
-                + ", ".join(
-                    f"{r['window']}: {_num(r['particles_per_s'])} particles/s"
-                    for r in entry.get("window_sweep", [])
-                )
-                + "."
-                if entry.get("window_sweep")
-                else ""
+            + _window_sweep_text(
+                entry.get("window_sweep", []),
+                results["machine"].get("caches_per_core", {}).get("L2", "--"),
             )
         )
     for key, entry in profile.items():
@@ -446,7 +499,10 @@ def write_plots(results: dict, folder: str | Path) -> list[Path]:
         right.set_yscale("log")
         right.set_xticks(x, [str(int(v)) for v in x])
         right.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-        right.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        right.yaxis.set_minor_locator(matplotlib.ticker.LogLocator(subs=(2.0, 5.0)))
+        plain = matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:,.0f}")
+        right.yaxis.set_major_formatter(plain)
+        right.yaxis.set_minor_formatter(plain)
         right.set_xlabel(label)
         right.set_ylabel("particles / s")
         right.set_title("3D term: throughput")
@@ -470,6 +526,7 @@ def write_plots(results: dict, folder: str | Path) -> list[Path]:
             "-",
             label=f"linear fit, R$^2$ = {fit['r2']:.4f}",
         )
+        axis.set_xticks(x, [str(int(v)) for v in x])
         axis.set_xlabel("vehicles in the frame")
         axis.set_ylabel("seconds per frame")
         axis.set_title(f"SMC ({rows[0]['variant']}, paper settings)")

@@ -214,6 +214,27 @@ def _memory_total_bytes() -> int | None:
     return None
 
 
+def _caches() -> dict:
+    """Cache sizes of CPU 0 by level and type, as the kernel reports them (e.g. "L2": "2048K")."""
+    out = {}
+    root = "/sys/devices/system/cpu/cpu0/cache"
+    try:
+        for entry in sorted(os.listdir(root)):
+            if not entry.startswith("index"):
+                continue
+            with (
+                open(f"{root}/{entry}/level", encoding="ascii") as level,
+                open(f"{root}/{entry}/type", encoding="ascii") as kind,
+                open(f"{root}/{entry}/size", encoding="ascii") as size,
+            ):
+                kind_text = kind.read().strip()
+                suffix = "" if kind_text == "Unified" else kind_text[0].lower()
+                out[f"L{level.read().strip()}{suffix}"] = size.read().strip()
+    except OSError:
+        pass
+    return out
+
+
 def _cpus_available() -> int | None:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
@@ -230,6 +251,7 @@ def machine_info() -> dict:
     return {
         "cpu": _cpu_model(),
         "cpu_flags": _cpu_flags(),
+        "caches_per_core": _caches(),
         "logical_cpus": os.cpu_count(),
         "cpus_available": _cpus_available(),
         "memory_total_bytes": _memory_total_bytes(),
