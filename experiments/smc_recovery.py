@@ -44,6 +44,7 @@ def main() -> int:
     parser.add_argument("--refine", action="store_true", help="optax refinement of the seeds")
     parser.add_argument("--seed-separation", type=float, default=0.0)
     parser.add_argument("--key", type=int, default=0)
+    parser.add_argument("--terms", default="", help="comma-separated term subset (overrides)")
     args = parser.parse_args()
 
     model = load_shape_model()
@@ -73,7 +74,8 @@ def main() -> int:
         seed_separation=args.seed_separation,
     )
     for variant in args.variants.split(","):
-        energy_fn = make_energy_fn(model, EnergyConfig(variant=variant))
+        terms = tuple(t for t in args.terms.split(",") if t)
+        energy_fn = make_energy_fn(model, EnergyConfig(variant=variant, terms=terms))
         started = time.perf_counter()
         result = infer_vehicles(
             jax.random.key(args.key),
@@ -91,6 +93,7 @@ def main() -> int:
         h_error = np.degrees(np.abs(np.asarray(wrap_heading(result.estimate.heading - truth_h))))
         row = {
             "variant": variant,
+            "terms": list(terms),
             "wireframes": args.wireframes,
             "refine": args.refine,
             "seconds_incl_compile": round(seconds, 1),
