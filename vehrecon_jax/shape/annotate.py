@@ -23,9 +23,11 @@ For a CAD mesh in V with a type label:
       height, ordered station positions, belt/top heights, clearance, bumper line, greenhouse
       width; :func:`templates.body_keypoints_jax`) minimise ``D`` plus a Gaussian prior on the
       profile fractions around the type's values (std ``PROFILE_SIGMA``). This moves stations --
-      windscreen, roof end, deck -- along the body, which a free-form fit does not: on a
-      synthetic target (a jittered sedan) it cut the appearance-keypoint error from 15 to 3 cm
-      where the free-form stage alone left it unchanged.
+      windscreen, roof end, deck -- along the body, which a free-form fit does not: on three
+      synthetic targets (sedans with station positions jittered by 4% of the length) it cut
+      the appearance-keypoint error from 15/11/18 cm to 3/7/14 cm, where the free-form stage
+      alone left it unchanged (the prior std 0.05 instead of 0.02 gave 3/9/19 cm and, on 23 of
+      the CAD models, a 24% larger leave-one-out ASM error).
    b. **Free-form stage** (``DEFAULT_STEPS``): free keypoints ``P``, exactly left/right symmetric
       by ``X = (P + mirror(P)) / 2``, minimise
       ``D(X) + w_smooth * mean_{(i,j) in mesh edges} |(X_i - X0_i) - (X_j - X0_j)|^2 / l0^2``,
@@ -66,7 +68,7 @@ LOG = logging.getLogger(__name__)
 DEFAULT_STEPS = 150
 PROFILE_STEPS = 150
 PROFILE_LEARNING_RATE = 0.03
-PROFILE_SIGMA = 0.05  # prior std of the profile fractions
+PROFILE_SIGMA = 0.02  # prior std of the profile fractions (0.02 x length ~ 9 cm)
 W_PROFILE_PRIOR = 0.001
 N_CAD_POINTS = 1200
 N_RESIDUAL_POINTS = 2000
