@@ -100,3 +100,37 @@ def rmse_figure(path: str | Path, type_names, rmse: np.ndarray, subtitle: str = 
     ax.legend(fontsize=8)
     _save(fig, Path(path))
     plt.close(fig)
+
+
+def registration_figure(path: str | Path, items) -> None:
+    """Registered templates over their CAD's outer surface: side, front and top views.
+
+    ``items``: iterable of (title, outer-surface points (N, 3), keypoints (K, 3)), all in V.
+    """
+    plt = _pyplot()
+    items = list(items)
+    fig, axes = plt.subplots(len(items), 3, figsize=(15, 2.8 * len(items)), squeeze=False)
+    views = (
+        ((0, 2), 1, "side (x, z), left half"),
+        ((1, 2), 0, "front (y, z), front half"),
+        ((0, 1), 2, "top (x, y), upper half"),
+    )
+    for row, (title, points, keypoints) in zip(axes, items, strict=True):
+        for ax, ((i, j), cut, label) in zip(row, views, strict=True):
+            sel = points[:, cut] > (0.6 if cut == 2 else 0.0)
+            ax.scatter(points[sel, i], points[sel, j], s=0.3, c="0.6")
+            for (a, b), semantic in zip(topo.EDGES, topo.EDGE_SEMANTIC, strict=True):
+                ax.plot(
+                    keypoints[[a, b], i],
+                    keypoints[[a, b], j],
+                    color="tab:blue" if semantic else "tab:red",
+                    lw=0.8,
+                )
+            app = keypoints[topo.APPEARANCE]
+            ax.plot(app[:, i], app[:, j], "o", color="tab:green", ms=2.5)
+            ax.set_aspect("equal")
+            ax.set_title(f"{title}: {label}", fontsize=8)
+            ax.tick_params(labelsize=7)
+    fig.suptitle("Registered templates (wireframe) on the CAD outer surface (grey)", fontsize=10)
+    _save(fig, Path(path))
+    plt.close(fig)
