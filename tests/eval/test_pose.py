@@ -172,3 +172,14 @@ def test_camera_xz_error_vs_the_road_plane_within_half_a_percent_at_5_degrees(
     camera_xz = position_errors(pred, ref).euclidean[0]
     assert in_plane == pytest.approx(size)
     assert abs(camera_xz - in_plane) <= (1 - math.cos(math.radians(5.0))) * in_plane + 1e-12
+
+
+def test_perpendicular_undefined_beyond_90_degrees():
+    import numpy as np
+
+    from vehrecon_jax.eval.pose import distance_bin_summary
+
+    rows = distance_bin_summary(
+        np.array([7.0, 8.0]), np.array([0.1, 0.2]), np.array([120.0, 130.0]), None
+    )
+    assert rows[0]["n"] == 2 and rows[0]["perpendicular_m"] == [None, None]

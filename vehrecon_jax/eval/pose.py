@@ -180,7 +180,8 @@ def distance_bin_summary(
                 float(depth_sigma(rig, lo, sigma_disparity_px)),
                 None if finite_hi is None else float(depth_sigma(rig, hi, sigma_disparity_px)),
             ]
-        if med_theta is None:
+        if med_theta is None or med_theta >= 90.0:
+            # the perpendicular of a ray turned by 90 degrees or more is unbounded: undefined
             perpendicular = [None, None]
         else:
             tan = float(np.tan(np.radians(med_theta)))
