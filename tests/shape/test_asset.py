@@ -64,3 +64,18 @@ def test_synthesize_is_jittable_and_differentiable(model):
     jac = jax.jacobian(lambda g: synthesize(model, g))(gamma)
     np.testing.assert_allclose(jac, jnp.moveaxis(model.basis, 0, -1), atol=1e-6)
     np.testing.assert_allclose(synthesize(model, jnp.zeros(3)), model.mean, atol=1e-7)
+
+
+@pytest.mark.parametrize("name", [asset.TEMPLATE_ASSET, asset.CAD_ASSET])
+def test_shipped_visibility_tables(name):
+    """Both shipped assets: pure left view hides the right wheels, a view from behind the lights."""
+    m = load_shape_model(asset.packaged_asset(name))
+    vis = np.asarray(m.visibility_keypoints)
+    idx = topo.keypoint_index
+    for e in range(vis.shape[0]):
+        assert vis[e, 90, idx("wheel.front.left")] and vis[e, 90, idx("wheel.back.left")]
+        assert not vis[e, 90, idx("wheel.front.right")] and not vis[e, 90, idx("wheel.back.right")]
+        for side in ("left", "right"):
+            assert vis[e, 0, idx(f"front_face.belt.{side}")]
+            assert not vis[e, 180, idx(f"front_face.belt.{side}")]
+            assert not vis[e, 180, idx(f"front_bumper.belt.{side}")]
