@@ -73,3 +73,39 @@ def test_bad_input_names_the_file(tmp_path):
         cad.list_cad_models([tmp_path])
     with pytest.raises(InputError):
         cad.list_cad_models([tmp_path / "missing"])
+
+
+def _box_obj(path, extents, up="z"):
+    import trimesh
+
+    mesh = trimesh.creation.box(extents=extents)
+    mesh.export(path)
+    return mesh
+
+
+def test_plain_obj_folder(tmp_path):
+    from vehrecon_jax.shape.cad import list_cad_models, load_cad_mesh
+
+    _box_obj(tmp_path / "my_suv_01.obj", (4.5, 1.9, 1.7))
+    # y-up, forward along -z, centimetres: declared in a sidecar
+    _box_obj(tmp_path / "van_cm.obj", (200.0, 190.0, 500.0))
+    (tmp_path / "van_cm.json").write_text('{"scale": 0.01, "up": "y", "forward": "-z"}')
+    entries = list_cad_models(tmp_path)
+    assert [(e.model_id, e.type_name) for e in entries] == [
+        ("obj/my_suv_01", "SUV"),
+        ("obj/van_cm", "van"),
+    ]
+    suv, van = (load_cad_mesh(e) for e in entries)
+    np.testing.assert_allclose(suv.extents, (4.5, 1.9, 1.7))
+    np.testing.assert_allclose(suv.bounds[0], (-2.25, -0.95, 0.0))  # bottom-centre origin
+    np.testing.assert_allclose(van.extents, (5.0, 2.0, 1.9))  # length from -z, height from y
+
+
+def test_plain_obj_bad_sidecar_names_file(tmp_path):
+    from vehrecon_jax.shape.cad import list_cad_models, load_cad_mesh
+
+    _box_obj(tmp_path / "car.obj", (4, 2, 1.5))
+    (tmp_path / "car.json").write_text('{"up": "z", "forward": "z"}')
+    (entry,) = list_cad_models(tmp_path)
+    with pytest.raises(InputError, match=r"car\.obj: sidecar 'up' and 'forward'"):
+        load_cad_mesh(entry)

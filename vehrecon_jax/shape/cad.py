@@ -17,6 +17,12 @@ have other types): ApolloCar3D ``2x`` -> compact, ``3x`` -> sedan, ``SUV`` -> SU
 name hints (``-liangxiang`` estate, ``MPV`` van, ``paoche`` sports); Gazebo hatchback ->
 compact, prius_hybrid -> sedan, suv -> SUV, pickup -> truck, ambulance -> van.
 
+- **Plain OBJ files** (any ``*.obj`` outside a Gazebo model folder): read with trimesh, assumed
+  to be in metres and already in V's axes (x forward, y left, z up) unless a sidecar
+  ``<name>.json`` says otherwise: ``{"type": "sedan", "scale": 0.01, "up": "y", "forward": "-z"}``
+  (axes as signed letters). The type defaults to the first type name found in the file name
+  (e.g. ``my_suv_03.obj`` -> SUV), else sedan. Only the origin is canonicalised.
+
 API: :func:`list_cad_models` (cheap listing: id, type, source, path) and :func:`load_cad_mesh`
 (``trimesh.Trimesh`` in V), or :func:`load_cad_models` for both.
 """
@@ -61,7 +67,7 @@ class CadEntry:
     """One CAD model found on disk (not yet loaded)."""
 
     model_id: str  # "<source>/<name>"
-    source: str  # "apollocar3d" | "gazebo"
+    source: str  # "apollocar3d" | "gazebo" | "obj"
     source_label: str  # the label the source gives (car_type, or the Gazebo model name)
     type_name: str  # our type
     path: Path  # the JSON file, or the Gazebo model folder
@@ -114,10 +120,72 @@ def _gazebo_entry(folder: Path) -> CadEntry:
     return CadEntry(f"gazebo/{name}", "gazebo", name, GAZEBO_TYPES[name], folder)
 
 
+#: Types recognised in the names of plain OBJ files (lower case -> type).
+OBJ_NAME_TYPES = {
+    name.lower(): name for name in ("compact", "sedan", "SUV", "estate", "sports", "truck", "van")
+}
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def _signed_axis(text: str, where: Path) -> np.ndarray:
+    text = text.strip().lower()
+    sign = -1.0 if text.startswith("-") else 1.0
+    letter = text.lstrip("+-")
+    if letter not in _AXES:
+        raise InputError(where, f"axis must be one of x, y, z with an optional sign, got {text!r}")
+    axis = np.zeros(3)
+    axis[_AXES[letter]] = sign
+    return axis
+
+
+def _obj_sidecar(path: Path) -> dict:
+    sidecar = path.with_suffix(".json")
+    if not sidecar.is_file():
+        return {}
+    try:
+        meta = json.loads(sidecar.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(sidecar, f"not a readable JSON sidecar ({exc})") from exc
+    if not isinstance(meta, dict) or "car_type" in meta:
+        return {}  # an ApolloCar3D model of the same name, not a sidecar
+    return meta
+
+
+def _obj_entry(path: Path) -> CadEntry:
+    meta = _obj_sidecar(path)
+    type_name = meta.get("type")
+    if type_name is None:
+        words = re.split(r"[^a-z]+", path.stem.lower())
+        type_name = next((OBJ_NAME_TYPES[w] for w in words if w in OBJ_NAME_TYPES), "sedan")
+    return CadEntry(f"obj/{path.stem}", "obj", path.name, str(type_name), path)
+
+
+def load_obj(path: Path) -> trimesh.Trimesh:
+    """A plain OBJ file in V (see the module docstring for the sidecar)."""
+    meta = _obj_sidecar(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # material notes of the loader
+        try:
+            loaded = trimesh.load(path, force="mesh", process=False, skip_materials=True)
+        except (ImportError, ValueError, OSError, IndexError) as exc:
+            raise InputError(path, f"cannot load mesh ({exc})") from exc
+    if len(getattr(loaded, "faces", ())) == 0:
+        raise InputError(path, "mesh has no faces")
+    v = np.asarray(loaded.vertices, dtype=np.float64) * float(meta.get("scale", 1.0))
+    up = _signed_axis(meta.get("up", "z"), path)
+    forward = _signed_axis(meta.get("forward", "x"), path)
+    if abs(up @ forward) > 0:
+        raise InputError(path, "sidecar 'up' and 'forward' must be different axes")
+    left = np.cross(up, forward)
+    v_v = v @ np.stack([forward, left, up], axis=1)
+    return trimesh.Trimesh(canonicalise(v_v), np.asarray(loaded.faces), process=False)
+
+
 def list_cad_models(folders) -> list[CadEntry]:
     """All CAD models under the folders (searched recursively), sorted by id.
 
-    ApolloCar3D: ``*.json`` files; Gazebo: folders with a ``model.sdf``.
+    ApolloCar3D: ``*.json`` files; Gazebo: folders with a ``model.sdf``; plain ``*.obj`` files
+    elsewhere (with optional ``<name>.json`` sidecars, which are not ApolloCar3D models).
     """
     if isinstance(folders, str | Path):
         folders = [folders]
@@ -125,11 +193,19 @@ def list_cad_models(folders) -> list[CadEntry]:
     for folder in map(Path, folders):
         if not folder.is_dir():
             raise InputError(folder, "CAD folder not found")
+        gazebo_folders = [sdf.parent for sdf in sorted(folder.rglob("model.sdf"))]
         for path in sorted(folder.rglob("*.json")):
+            if path.with_suffix(".obj").is_file():
+                continue  # a sidecar of an OBJ file
             entry = _apollo_entry(path)
             entries[entry.model_id] = entry
-        for sdf in sorted(folder.rglob("model.sdf")):
-            entry = _gazebo_entry(sdf.parent)
+        for model_folder in gazebo_folders:
+            entry = _gazebo_entry(model_folder)
+            entries[entry.model_id] = entry
+        for path in sorted(folder.rglob("*.obj")):
+            if any(g in path.parents for g in gazebo_folders):
+                continue  # a Gazebo model's own mesh
+            entry = _obj_entry(path)
             entries[entry.model_id] = entry
     if not entries:
         raise InputError(folders[0] if folders else None, "no CAD models found")
@@ -192,6 +268,8 @@ def load_cad_mesh(entry: CadEntry) -> trimesh.Trimesh:
     """The entry's mesh as a ``trimesh.Trimesh`` in V (metres, bottom-centre origin)."""
     if entry.source == "apollocar3d":
         return load_apollo(entry.path)
+    if entry.source == "obj":
+        return load_obj(entry.path)
     return load_gazebo(entry.path)
 
 
