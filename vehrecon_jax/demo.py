@@ -67,7 +67,16 @@ def make_demo_dataset(
         rng = np.random.default_rng([seed, index])
         frame = make_frame(rng, library, config)
         labels, records = frame_labels(frame, config.intrinsics)
-        write_frame(training, f"{index:06d}", frame, labels, records, config.intrinsics)
+        # a template vehicle's mesh vertices are its keypoints: exact ground-truth keypoints
+        write_frame(
+            training,
+            f"{index:06d}",
+            frame,
+            labels,
+            records,
+            config.intrinsics,
+            keypoints_of=lambda model: model.vertices,
+        )
     atomic_write_text(
         Path(out) / "synth.json",
         json.dumps(
@@ -116,7 +125,7 @@ def run_demo(out: str | Path, frames: int = 3, seed: int = 0, config=None) -> di
         log.info(
             "frame %s: %d vehicles in %.1f s", frame.id, summary["vehicles"], summary["seconds"]
         )
-    metrics = evaluate_folder(prediction, root)
+    metrics = evaluate_folder(prediction, root, velodyne=True, pose_types=("car", "van", "truck"))
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2, default=float) + "\n")
     print(markdown_report(metrics))
     print(f"\nscenes: {root}\nreconstruction: {prediction}\npictures: {prediction / 'pictures'}")
