@@ -186,9 +186,14 @@ def view_3d(
                 linewidths=0.2,
             )
         )
+    shown = [np.asarray(points_camera)] if points_camera is not None and len(points_camera) else []
+    shown += [np.asarray(v) for v, _ in meshes]
+    if shown:  # metric aspect: one metre is one metre along every axis
+        every = np.concatenate(shown)[:, [0, 2, 1]]
+        ax.set_box_aspect(np.maximum(np.ptp(every, axis=0), 0.5))
     ax.set_xlabel("x_C [m]")
     ax.set_ylabel("z_C [m]")
-    ax.set_zlabel("up [m]")
+    ax.set_zlabel("-y_C (up) [m]")
     ax.set_title(title)
     save_figure(fig, path)
 
