@@ -108,15 +108,15 @@ def render_section(results: dict, plots_dir: str | None = None) -> str:
     lines += [
         "### Terms alone",
         "",
-        "| term | particles/s | ms per 200 particles | compile s | XLA scratch MB | "
-        "NumPy float64 reference, particles/s | speed-up |",
-        "|---|---|---|---|---|---|---|",
+        "| term | particles/s | ms per 200 particles | CPU s / wall s | compile s | "
+        "XLA scratch MB | NumPy float64 reference, particles/s | speed-up |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, entry in terms.items():
         reference = baselines.get(f"numpy_{name}", {})
         lines.append(
             f"| {name} | {_num(entry['particles_per_s'])} | {_ms(entry['seconds'])} | "
-            f"{entry['compile_s']:.2f} | {_mb(entry['xla_temp_bytes'])} | "
+            f"{_cores(entry)} | {entry['compile_s']:.2f} | {_mb(entry['xla_temp_bytes'])} | "
             f"{_num(reference.get('particles_per_s'), 3)} | "
             f"{_num(speedups.get(f'{name}_vs_numpy_{name}'))}x |"
         )
@@ -139,15 +139,16 @@ def render_section(results: dict, plots_dir: str | None = None) -> str:
             evals=_first(variants, "energy_evaluations"), **settings["smc"]
         ),
         "",
-        "| variant | terms | energy particles/s | energy compile s | SMC s per vehicle | "
-        "SMC evaluations/s | SMC first-call extra s |",
-        "|---|---|---|---|---|---|---|",
+        "| variant | terms | energy particles/s | energy CPU s / wall s | energy compile s | "
+        "SMC s per vehicle | SMC evaluations/s | SMC first-call extra s |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, entry in variants.items():
         lines.append(
             f"| {name}{' (+ refine)' if entry.get('refine') else ''} | "
             f"{', '.join(entry['terms'])} | {_num(entry['particles_per_s'])} | "
-            f"{entry['compile_s']:.2f} | {_num(entry.get('seconds_per_vehicle'), 2)} | "
+            f"{_cores(entry)} | {entry['compile_s']:.2f} | "
+            f"{_num(entry.get('seconds_per_vehicle'), 2)} | "
             f"{_num(entry.get('smc_particles_per_s'))} | {_num(entry.get('smc_compile_s'), 1)} |"
         )
     lines.append("")
@@ -186,7 +187,9 @@ def render_section(results: dict, plots_dir: str | None = None) -> str:
         f"in the same run: **{matmul['gflops']:.1f} GFLOP/s** (best call "
         f"{matmul['gflops_best']:.1f}). FLOPs are counted by hand from the code "
         "(`vehrecon_jax/benchmark/limits.py` lists every operation); comparisons, clamps, "
-        "selects and minima are not FLOPs but take vector slots too, so they are shown apart.",
+        "selects and minima are not FLOPs but take vector slots too, so they are shown apart. "
+        f"CPU s / wall s of the matmul call: {_cores(matmul)} (the number of cores it kept "
+        "busy).",
         "",
         "| term | FLOPs per particle | other vector ops per particle | FLOPs per pair | "
         "achieved GFLOP/s | fraction of matmul |",
@@ -253,6 +256,13 @@ def _window_sweep_text(rows: list, l2: str = "--") -> str:
             else "."
         )
     )
+
+
+def _cores(entry: dict) -> str:
+    """Process CPU time over wall time of a call: about 1 when one core works, 2 for two."""
+    if not entry.get("seconds") or entry.get("cpu_seconds") is None:
+        return "--"
+    return f"{entry['cpu_seconds'] / entry['seconds']:.2f}"
 
 
 def _loaded(machine: dict) -> bool:
@@ -366,7 +376,9 @@ def _profile_lines(results: dict) -> list[str]:
             f"{_ms(entry['term_seconds'])} ms ({100 * entry['pair_loop_share']:.0f} %); it runs "
             f"{limit.get('pairs_per_s', 0) / 1e9:.2f} G point-face pairs/s at "
             f"{limit.get('flops_per_pair', '--')} FLOPs + {other_per_pair} other vector ops per "
-            f"pair, {100 * limit.get('fraction_of_matmul', 0):.0f} % of the matmul FLOP rate. "
+            f"pair, {100 * limit.get('fraction_of_matmul', 0):.0f} % of the matmul FLOP rate "
+            f"(whose call kept {_cores(results['limits']['matmul'])} cores busy, the 3D term's "
+            f"{_cores(results['terms']['3d'])}: CPU s / wall s). "
             f"XLA scratch of the whole term is {_mb(scratch)} MB "
             f"({_ratio(scratch, pair_array)} of one float32 particles x P x F array, "
             f"{_mb(pair_array)} MB): "
