@@ -96,6 +96,10 @@ class Architecture:
       preprocessing: one of :data:`PREPROCESSING`.
       head_kernel: kernel size of the heatmap head (paper default 3; the narrow configuration
         uses 1: at full resolution the 3x3 head with C_A + 4 filters is its costliest layer).
+      fc_batch_norm: batch norm between each fully connected layer and its ReLU. Without it,
+        training from scratch with Adam at 1e-3 killed every ReLU of the first FC layer of the
+        viewpoint branch within a few hundred steps (all pre-activations negative for every input,
+        so the heads could only learn the class prior); the paper uses batch norm throughout.
     """
 
     widths: tuple[int, ...] = NARROW_WIDTHS
@@ -107,6 +111,7 @@ class Architecture:
     dropout_rate: float = 0.5
     preprocessing: str = "centre"
     head_kernel: int = 3
+    fc_batch_norm: bool = True
 
     def __post_init__(self):
         if len(self.widths) != 5 or len(self.block_convs) != 5:
@@ -261,12 +266,16 @@ class DenseBlock(nn.Module):
 
     width: int
     dropout_rate: float
+    batch_norm: bool = True
 
     @nn.compact
     def __call__(self, x, train: bool):
         x = x.reshape(x.shape[0], -1)
         for i in range(2):
-            x = nn.relu(nn.Dense(self.width, kernel_init=he_normal, name=f"fc{i + 1}")(x))
+            x = nn.Dense(self.width, kernel_init=he_normal, name=f"fc{i + 1}")(x)
+            if self.batch_norm:
+                x = nn.BatchNorm(use_running_average=not train, momentum=0.9, name=f"bn{i + 1}")(x)
+            x = nn.relu(x)
             x = nn.Dropout(self.dropout_rate, deterministic=not train)(x)
         return x
 
@@ -282,7 +291,9 @@ class ViewpointBranch(nn.Module):
         for i in range(2):
             x = ConvBN(width, name=f"conv{i + 1}")(x, train)
         x = max_pool(x)
-        x = DenseBlock(self.arch.fc_width, self.arch.dropout_rate, name="fc")(x, train)
+        x = DenseBlock(
+            self.arch.fc_width, self.arch.dropout_rate, self.arch.fc_batch_norm, name="fc"
+        )(x, train)
         return tuple(nn.Dense(n, name=f"head_{n}")(x) for n in self.arch.viewpoint_levels)
 
 
@@ -297,7 +308,9 @@ class TypeBranch(nn.Module):
         for i in range(4):
             x = ConvBN(width, name=f"conv{i + 1}")(x, train)
         x = max_pool(x)
-        x = DenseBlock(self.arch.fc_width, self.arch.dropout_rate, name="fc")(x, train)
+        x = DenseBlock(
+            self.arch.fc_width, self.arch.dropout_rate, self.arch.fc_batch_norm, name="fc"
+        )(x, train)
         return nn.Dense(self.arch.n_types, name="head")(x)
 
 
