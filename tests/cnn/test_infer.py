@@ -95,3 +95,31 @@ def test_bad_inputs_raise_input_error(predictor):
         predictor.predict(image, image, [[0, 0, 10, 10]], np.zeros((0, 4)))
     with pytest.raises(InputError, match="does not exist"):
         CNNPredictor.from_weights("/nonexistent/weights")
+
+
+def test_shipped_narrow_weights_load_and_see_a_rendered_car():
+    from pathlib import Path
+
+    from vehrecon_jax.cnn.training_data import RenderSettings, render_sample, template_vehicles
+    from vehrecon_jax.shape import load_shape_model
+
+    folder = Path(__file__).resolve().parents[2] / "vehrecon_jax" / "assets" / "cnn_narrow"
+    predictor = CNNPredictor.from_weights(folder)
+    assert predictor.type_names == load_shape_model().type_names
+    points, types, _ = template_vehicles(1)  # held-out template set
+    sample = render_sample(
+        points[3],
+        int(types[3]),
+        np.random.default_rng(1),
+        RenderSettings(crop_size=predictor.input_size),
+        viewpoint=np.pi / 2,
+    )
+    heat, vp, ty = predictor.run_crops(sample.image[None].astype(np.float32) / 255)
+    assert heat.shape == (1, predictor.input_size, predictor.input_size, 40)
+    np.testing.assert_allclose(vp.sum(), 1.0, atol=1e-5)
+    np.testing.assert_allclose(ty.sum(), 1.0, atol=1e-5)
+    # A left-side view of a held-out vehicle: most of the viewpoint mass within 45 deg of 90 deg
+    # (0.97 when measured; front and back views are confused more often, see benchmarks.md).
+    centres = (np.arange(vp.shape[-1]) + 0.5) * 2 * np.pi / vp.shape[-1]
+    near = np.abs((centres - np.pi / 2 + np.pi) % (2 * np.pi) - np.pi) <= np.pi / 4
+    assert vp[0][near].sum() > 0.5
