@@ -119,7 +119,7 @@ def test_shipped_narrow_weights_load_and_see_a_rendered_car():
     np.testing.assert_allclose(vp.sum(), 1.0, atol=1e-5)
     np.testing.assert_allclose(ty.sum(), 1.0, atol=1e-5)
     # A left-side view of a held-out vehicle: most of the viewpoint mass within 45 deg of 90 deg
-    # (0.97 when measured; front and back views are confused more often, see benchmarks.md).
+    # (0.97 when measured; a front view of the same car was mistaken for a back view).
     centres = (np.arange(vp.shape[-1]) + 0.5) * 2 * np.pi / vp.shape[-1]
     near = np.abs((centres - np.pi / 2 + np.pi) % (2 * np.pi) - np.pi) <= np.pi / 4
     assert vp[0][near].sum() > 0.5
