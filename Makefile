@@ -26,11 +26,9 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q -p no:cacheprovider tests; rc=$$?; \
 	  if [ $$rc -eq 5 ]; then echo "no tests collected"; exit 0; fi; exit $$rc
 
-# 512-bit vectors for XLA's CPU code on AVX-512 machines (DESIGN.md: 3D term 3,700 -> 4,700
-# particles/s); the flags in effect are recorded in the JSON.
+# The XLA_FLAGS in effect (default above) are recorded in docs/benchmarks.json.
 bench: $(STAMP)
-	XLA_FLAGS="$(XLA_FLAGS) --xla_cpu_prefer_vector_width=512" $(BIN)/vehrecon bench \
-	  --json docs/benchmarks.json --markdown docs/benchmarks.md --plots docs/bench
+	$(BIN)/vehrecon bench --json docs/benchmarks.json --markdown docs/benchmarks.md --plots docs/bench
 
 lint: $(STAMP)
 	$(BIN)/ruff check vehrecon_jax tests experiments
