@@ -42,22 +42,36 @@ def overlay(crop: np.ndarray, keypoints: np.ndarray, wireframe: np.ndarray) -> n
 
 def label(tile: np.ndarray, text: str, scale: int) -> np.ndarray:
     strip = np.full((14 * scale // 2, tile.shape[1], 3), 255, np.uint8)
-    cv2.putText(strip, text, (2, 10 * scale // 2), cv2.FONT_HERSHEY_SIMPLEX, 0.3 * scale / 2,
-                (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(
+        strip,
+        text,
+        (2, 10 * scale // 2),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.3 * scale / 2,
+        (0, 0, 0),
+        1,
+        cv2.LINE_AA,
+    )
     return np.concatenate([tile, strip], axis=0)
 
 
 def rendered_figure(predictor: CNNPredictor, n: int, seed: int) -> np.ndarray:
     cfg = predictor.meta.get("cnn_config", {})
     size = predictor.input_size
-    settings = RenderSettings(crop_size=size, keypoint_sigma=cfg.get("keypoint_sigma", 0.02),
-                              wireframe_sigma=cfg.get("wireframe_sigma", 0.012))
+    settings = RenderSettings(
+        crop_size=size,
+        keypoint_sigma=cfg.get("keypoint_sigma", 0.02),
+        wireframe_sigma=cfg.get("wireframe_sigma", 0.012),
+    )
     points, types, names = template_vehicles(int(cfg.get("val_template_seed", 1)))
     data = render_dataset(points, types, n, seed, settings, progress=False)
     heat, vp, ty = predictor.run_crops(data["images"].astype(np.float32) / 255)
     c_a = predictor.arch.n_keypoints
-    blobs = np.asarray(keypoint_heatmaps(data["keypoints"], data["keypoint_visible"], size,
-                                         settings.keypoint_sigma * size))
+    blobs = np.asarray(
+        keypoint_heatmaps(
+            data["keypoints"], data["keypoint_visible"], size, settings.keypoint_sigma * size
+        )
+    )
     columns = []
     for i in range(n):
         crop = data["images"][i]

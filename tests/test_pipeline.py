@@ -6,11 +6,11 @@ import jax
 import numpy as np
 import pytest
 
+from tests.test_demo import demo_root  # noqa: F401  (session fixture)
 from vehrecon_jax.config import load_config
 from vehrecon_jax.data.kitti import KittiDataset
 from vehrecon_jax.pipeline import Reconstructor, energy_config_for, vehicle_dimensions
 from vehrecon_jax.shape import load_shape_model
-from tests.test_demo import demo_root  # noqa: F401  (session fixture)
 
 #: A small sampler: the tests check plumbing and determinism, the paper's settings run in demo.
 SMALL_SMC = {"n_particles": 60, "n_iterations": 4, "n_seeds": 6}

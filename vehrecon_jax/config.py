@@ -247,7 +247,11 @@ class CNNConfig:
         if self.input_size <= 0 or self.input_size % 16:
             raise ValueError(f"input_size must be a positive multiple of 16, got {self.input_size}")
         levels = tuple(int(n) for n in self.viewpoint_levels)
-        if not levels or levels[0] < 1 or any(b % a for a, b in zip(levels[:-1], levels[1:])):
+        if (
+            not levels
+            or levels[0] < 1
+            or any(b % a for a, b in zip(levels[:-1], levels[1:], strict=True))
+        ):
             raise ValueError(
                 f"viewpoint_levels must be positive and each divide the next: {levels}"
             )

@@ -7,9 +7,9 @@ import shutil
 
 import pytest
 
+from tests.test_demo import demo_root  # noqa: F401  (session fixture)
 from vehrecon_jax import cli
 from vehrecon_jax.data.kitti import read_labels
-from tests.test_demo import demo_root  # noqa: F401  (session fixture)
 
 SMALL = "[smc]\nn_particles = 30\nn_iterations = 3\nn_seeds = 3\n"
 
