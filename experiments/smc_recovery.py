@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -31,7 +30,6 @@ from vehrecon_jax.inference.batching import (  # noqa: E402
     OBSERVATION_VARIABLE_AXES,
     infer_vehicles,
 )
-from vehrecon_jax.inference.initialisation import initial_particle  # noqa: E402
 from vehrecon_jax.inference.smc import wrap_heading  # noqa: E402
 from vehrecon_jax.shape.asset import load_shape_model  # noqa: E402
 
@@ -51,20 +49,7 @@ def main() -> int:
     scenes = [
         synthetic_scene.make_scene(model, s, wireframes=args.wireframes) for s in range(args.scenes)
     ]
-    initials = []
-    for i, scene in enumerate(scenes):
-        obs = scene.observation
-        particle = initial_particle(
-            np.asarray(obs.points),
-            np.asarray(obs.viewpoint_probs),
-            np.asarray(obs.type_probs),
-            np.asarray(model.type_modes),
-            mask=np.asarray(obs.point_mask),
-            ground=synthetic_scene.FRAME,
-        )
-        if i % 2:
-            particle = particle._replace(heading=wrap_heading(particle.heading + jnp.pi))
-        initials.append(particle)
+    initials = synthetic_scene.alternating_initial_particles(model, scenes)
     truth_t = np.stack([np.asarray(s.truth.translation) for s in scenes])
     truth_h = np.array([float(s.truth.heading) for s in scenes])
     smc = SMCConfig(

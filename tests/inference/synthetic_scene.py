@@ -234,3 +234,28 @@ def _footprint_mask(model: ShapeModel, state: VehicleState, xy_g: np.ndarray) ->
     local = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], 1)
     lo, hi = keypoints[:, :2].min(0), keypoints[:, :2].max(0)
     return np.all((local >= lo) & (local <= hi), axis=1)
+
+
+def alternating_initial_particles(model: ShapeModel, scenes) -> list[VehicleState]:
+    """The paper's initial particle of each scene, every second one turned by 180 degrees (so
+    that recovery from a front/back-flipped initialisation is exercised too)."""
+    import jax.numpy as jnp
+
+    from vehrecon_jax.inference.initialisation import initial_particle
+    from vehrecon_jax.inference.smc import wrap_heading
+
+    initials = []
+    for i, scene in enumerate(scenes):
+        obs = scene.observation
+        particle = initial_particle(
+            np.asarray(obs.points),
+            np.asarray(obs.viewpoint_probs),
+            np.asarray(obs.type_probs),
+            np.asarray(model.type_modes),
+            mask=np.asarray(obs.point_mask),
+            ground=FRAME,
+        )
+        if i % 2:
+            particle = particle._replace(heading=wrap_heading(particle.heading + jnp.pi))
+        initials.append(particle)
+    return initials

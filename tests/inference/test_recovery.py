@@ -41,7 +41,6 @@ from vehrecon_jax.inference.batching import (
     OBSERVATION_VARIABLE_AXES,
     infer_vehicles,
 )
-from vehrecon_jax.inference.initialisation import initial_particle
 from vehrecon_jax.inference.smc import wrap_heading
 from vehrecon_jax.shape import asset as shape_asset
 
@@ -56,20 +55,7 @@ FULL_TERMS = ("3d", "keypoint", "position", "orientation", "shape")  # full minu
 def problem():
     model = shape_asset.load_shape_model()
     scenes = [synthetic_scene.make_scene(model, seed) for seed in range(N_SCENES)]
-    initials = []
-    for i, scene in enumerate(scenes):
-        obs = scene.observation
-        particle = initial_particle(
-            np.asarray(obs.points),
-            np.asarray(obs.viewpoint_probs),
-            np.asarray(obs.type_probs),
-            np.asarray(model.type_modes),
-            mask=np.asarray(obs.point_mask),
-            ground=synthetic_scene.FRAME,
-        )
-        if i % 2:
-            particle = particle._replace(heading=wrap_heading(particle.heading + jnp.pi))
-        initials.append(particle)
+    initials = synthetic_scene.alternating_initial_particles(model, scenes)
     return model, scenes, initials
 
 
