@@ -19,6 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from vehrecon_jax.data.atomic import atomic_write_bytes  # noqa: E402
+from vehrecon_jax.energy.freespace import ground_box  # noqa: E402
 from vehrecon_jax.geometry.camera import StereoRig, project  # noqa: E402
 from vehrecon_jax.geometry.ground import GroundFrame, vehicle_to_camera  # noqa: E402
 from vehrecon_jax.geometry.viewpoint import viewpoint_azimuth, viewpoint_elevation  # noqa: E402
@@ -89,12 +90,10 @@ def draw_wireframes(
 
 
 def vehicle_footprint(model: ShapeModel, state: VehicleState) -> np.ndarray:
-    """(4, 2) corners in G of the model's minimum enclosing box on the ground (M_B)."""
-    keypoints = np.asarray(synthesize(model, np.asarray(state.shape, np.float32)))
-    (x0, y0), (x1, y1) = keypoints[:, :2].min(0), keypoints[:, :2].max(0)
-    corners = np.array([[x1, y1], [x1, y0], [x0, y0], [x0, y1]])
-    c, s = np.cos(float(state.heading)), np.sin(float(state.heading))
-    return corners @ np.array([[c, s], [-s, c]]) + np.asarray(state.translation)
+    """(4, 2) corners in G of the model's box on the ground (M_B, the position prior's box),
+    counter-clockwise from the back-right corner: corners 1 and 2 are the front edge."""
+    corners, _ = ground_box(state, model)
+    return np.asarray(corners, dtype=np.float64)
 
 
 def birds_eye(
@@ -141,7 +140,8 @@ def birds_eye(
     for corners in footprints:
         closed = np.vstack([corners, corners[:1]])
         ax.plot(-closed[:, 1], closed[:, 0], "-", color="tab:red", lw=1.5)
-        ax.plot(-corners[:2, 1].mean(), corners[:2, 0].mean(), "o", color="tab:red", ms=3)  # front
+        front = corners[1:3].mean(axis=0)
+        ax.plot(-front[1], front[0], "o", color="tab:red", ms=3)
     ax.plot(0, 0, "^", color="k", ms=8)
     if extent is not None:
         ax.set_xlim(extent[0], extent[1])
