@@ -52,31 +52,24 @@ def template_vehicle_library(seed: int = DEMO_VEHICLE_SEED):
     return library
 
 
+def _template_keypoints(model) -> np.ndarray:
+    return model.vertices
+
+
 def make_demo_dataset(
     out: str | Path, frames: int = 3, seed: int = 0, min_vehicles: int = 2, max_vehicles: int = 4
 ) -> Path:
     """Renders ``frames`` KITTI-layout frames of template vehicles into ``out/training``."""
-    from vehrecon_jax.synth.frame import SynthConfig, make_frame
-    from vehrecon_jax.synth.labels import frame_labels
-    from vehrecon_jax.synth.writer import make_folders, write_frame
+    from vehrecon_jax.commands.synth import FrameJob
+    from vehrecon_jax.synth.frame import SynthConfig
+    from vehrecon_jax.synth.writer import make_folders
 
-    library = template_vehicle_library()
     config = SynthConfig(min_vehicles=min_vehicles, max_vehicles=max_vehicles, lidar=True)
     training = make_folders(Path(out))
+    # a template vehicle's mesh vertices are its keypoints: exact ground-truth keypoints
+    job = FrameJob(template_vehicle_library(), config, training, seed, _template_keypoints)
     for index in range(frames):
-        rng = np.random.default_rng([seed, index])
-        frame = make_frame(rng, library, config)
-        labels, records = frame_labels(frame, config.intrinsics)
-        # a template vehicle's mesh vertices are its keypoints: exact ground-truth keypoints
-        write_frame(
-            training,
-            f"{index:06d}",
-            frame,
-            labels,
-            records,
-            config.intrinsics,
-            keypoints_of=lambda model: model.vertices,
-        )
+        job(index)
     atomic_write_text(
         Path(out) / "synth.json",
         json.dumps(

@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--workers", f"must be >= 1, got {args.workers}")
     started = time.perf_counter()
     global _JOB
-    _JOB = _FrameJob(library, config, training, args.seed, keypoints_of)
+    _JOB = FrameJob(library, config, training, args.seed, keypoints_of)
     indices = range(args.start, args.start + args.frames)
     if args.workers == 1 or args.frames < 2:
         results = map(_run_frame, indices)
@@ -138,14 +138,14 @@ def _init_worker(cad, config, training, seed, keypoints, cache_dir) -> None:
 
     global _JOB
     keypoints_of = annotation_function(cache_dir) if keypoints else None
-    _JOB = _FrameJob(load_vehicle_library(cad), config, training, seed, keypoints_of)
+    _JOB = FrameJob(load_vehicle_library(cad), config, training, seed, keypoints_of)
 
 
 def _run_frame(index: int) -> tuple[int, int, int]:
     return _JOB(index)
 
 
-class _FrameJob:
+class FrameJob:
     """Renders, labels and writes frame ``index``."""
 
     def __init__(self, library, config, training, seed, keypoints_of):
