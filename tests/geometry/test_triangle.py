@@ -18,6 +18,7 @@ from vehrecon_jax.geometry.triangle import (
     point_mesh_distance_sq,
     point_triangle_distance_sq,
     triangle_constants,
+    triangle_frames,
 )
 
 seeds = st.integers(0, 2**31 - 1)
@@ -58,6 +59,51 @@ def test_triangle_distance_equals_ericson_reference_in_every_region(seed, kind):
     assert np.allclose(_distance(points, np.array([[a, b, c]])), expected, atol=1e-7)
 
 
+@settings(max_examples=30)
+@given(seeds, st.sampled_from(["random", "sliver", "segment", "point"]))
+def test_3d_form_equals_ericson_reference_in_every_region(seed, kind):
+    """The form the gradient is taken of (:func:`point_triangle_distance_sq`), on its own."""
+    rng = np.random.default_rng(seed)
+    a, b, c = rng.normal(0, 1, (3, 3))
+    if kind == "sliver":
+        c = a + 0.5 * (b - a) + 1e-9 * rng.normal(size=3)
+    elif kind == "segment":
+        c = a + rng.uniform(-1, 2) * (b - a)
+    elif kind == "point":
+        b = c = a
+    points = rng.normal(0, 2, (50, 3))
+    expected = [np.linalg.norm(p - reference.closest_point_on_triangle(p, a, b, c)) for p in points]
+    with jax.enable_x64(True):
+        tri = triangle_constants(jnp.asarray([[a, b, c]]))
+        got = np.sqrt(np.asarray(point_triangle_distance_sq(jnp.asarray(points)[:, None], tri)))
+    assert np.allclose(got[:, 0], expected, atol=1e-7)
+
+
+@settings(max_examples=15)
+@given(seeds)
+def test_local_frame_form_agrees_with_3d_form_in_float32(seed):
+    """The pair loop's local-frame form and the 3D form give the same float32 minimum.
+
+    Points near the surface (where the Huber loss is quadratic and precision matters) and far.
+    """
+    rng = np.random.default_rng(seed)
+    mesh = trimesh.creation.icosphere(subdivisions=2)
+    vertices = mesh.vertices * rng.uniform(0.7, 2.2, 3) + rng.normal(0, 0.05, mesh.vertices.shape)
+    triangles = jnp.asarray(vertices[mesh.faces], jnp.float32)
+    near = mesh.sample(300, seed=seed % 1000) * 1.0
+    near = near * rng.uniform(0.7, 2.2, 3) + rng.normal(0, 0.02, near.shape)
+    points = jnp.asarray(np.concatenate([near, rng.normal(0, 3, (100, 3))]), jnp.float32)
+    local = np.asarray(mesh_distance_sq(points, triangles))
+    three_d = np.min(
+        np.asarray(point_triangle_distance_sq(points[:, None], triangle_constants(triangles))),
+        axis=1,
+    )
+    assert local.dtype == np.float32
+    assert np.allclose(np.sqrt(local), np.sqrt(three_d), rtol=1e-5, atol=2e-4)
+    frames = triangle_frames(triangles)
+    assert np.all(np.isfinite(np.asarray(frames.rows)))
+
+
 @settings(max_examples=15)
 @given(seeds)
 def test_distance_is_invariant_to_rigid_motion(seed):
@@ -90,7 +136,7 @@ def test_nearest_face_attains_the_minimum():
     rng = np.random.default_rng(3)
     triangles = jnp.asarray(rng.normal(0, 1, (300, 3, 3)), jnp.float32)
     points = jnp.asarray(rng.normal(0, 2, (200, 3)), jnp.float32)
-    face = nearest_faces(points, triangle_constants(triangles))
+    face = nearest_faces(points, triangle_frames(triangles))
     all_pairs = jax.vmap(lambda f: point_triangle_distance_sq(points, triangle_constants(f[None])))(
         triangles
     )  # (faces, points)

@@ -6,13 +6,16 @@ the matmul figure). Comparisons, minima, clamps, selects and integer ops are cou
 as ``other_ops``: they take vector-unit slots too but are not FLOPs, which is why elementwise code
 like this cannot reach a matmul's FLOP rate even when it is compute-bound.
 
-3D term (``geometry/triangle.py: _distance_sq_xyz`` inside the scan over faces), per point-face
-pair, for each of the 3 corners/edges k: ``w = p - corner`` 3, in-plane edge-normal dot 5, edge
-dot 5, times 1/|edge|^2 1, ``r = w - t edge`` 6, ``|r|^2`` 5 (25 per k); the plane distance
-``(n . w)^2`` 6 once: **81 FLOPs**; other ops: 3 comparisons, 3 ands, 3 clamps (6), 2 minima,
-1 select, packing (and, or) and the running minimum 3: **18**. Per point once: the rigid motion
-into V (9 + 6 + 6 = 21 by the explicit formula), the nearest face again (81), the Huber loss and
-weight (about 8) and the masked sum (2). Per face once: the per-triangle constants (about 60).
+3D term (``geometry/triangle.py: _local_distance_sq_xyz`` inside the scan over faces), per
+point-face pair: the local coordinates ``u, v, h`` 3 x 6; edge AB: the excess 1, its square
+plus ``v^2`` 3; edge BC: ``u - L`` 1, along- and signed-distance dots 3 + 3, excess 1, square
+sum 3; edge CA: dots 3 + 3, excess 1, square sum 3; ``h^2 +`` 2: **45 FLOPs**; other ops (a
+select-based minimum or maximum, ``geometry/select_minmax.py``, counts 2: compare and blend): 3
+clamps (12), the inside test (two minima and a comparison, 5), the boundary minimum (4), the
+inside select 1, the running minimum 2: **24**. Per point once: the rigid motion into V
+(9 + 6 + 6 = 21 by the explicit formula), the Huber loss and weight (about 8) and the masked sum
+(2). Per face once: the local frame (edge lengths, rotation to the longest edge, cross product,
+normalisations, ``rows @ A``, C in the frame: about 90).
 
 Wireframe term (``energy/wireframe.py``), per image (2) x heatmap pixel (h w) x edge (E): the
 2D point-segment distance ``dx, dy`` 2, ``t`` 4, ``r`` 4, ``|r|^2`` 3, scaling by 1/(2 s^2) 1:
@@ -29,10 +32,10 @@ import time
 import jax
 import jax.numpy as jnp
 
-PAIR_FLOPS_3D = 81
-PAIR_OTHER_OPS_3D = 18
-POINT_FLOPS_3D = 21 + 81 + 8 + 2
-FACE_FLOPS_3D = 60
+PAIR_FLOPS_3D = 45
+PAIR_OTHER_OPS_3D = 24
+POINT_FLOPS_3D = 21 + 8 + 2
+FACE_FLOPS_3D = 90
 
 PIXEL_EDGE_FLOPS_WIREFRAME = 14
 PIXEL_EDGE_OTHER_OPS_WIREFRAME = 2 + 2 * 4

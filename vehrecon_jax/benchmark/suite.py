@@ -45,7 +45,7 @@ from vehrecon_jax.config import EnergyConfig, SMCConfig
 from vehrecon_jax.energy import total
 from vehrecon_jax.energy.point_to_mesh import point_to_mesh_huber
 from vehrecon_jax.geometry.ground import camera_to_vehicle
-from vehrecon_jax.geometry.triangle import nearest_faces, triangle_constants
+from vehrecon_jax.geometry.triangle import nearest_faces, triangle_frames
 from vehrecon_jax.shape.model import synthesize
 
 #: Schema version of the JSON; bump when a key changes meaning.
@@ -395,10 +395,10 @@ def bench_limits(workload, terms: dict, settings: BenchSettings) -> dict:
 
 
 def _pair_loop_3d(state, obs, model):
-    """The 3D term's point-face loop alone (rigid motion, triangle constants, nearest faces)."""
-    tri = triangle_constants(synthesize(model, state.shape)[model.faces])
+    """The 3D term's point-face loop alone (rigid motion, triangle frames, nearest faces)."""
+    frames = triangle_frames(synthesize(model, state.shape)[model.faces])
     points = camera_to_vehicle(obs.ground, state.translation, state.heading, obs.points)
-    return nearest_faces(points, tri)
+    return nearest_faces(points, frames)
 
 
 def _overlaps_position(state, obs, model):

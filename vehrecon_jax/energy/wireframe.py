@@ -31,6 +31,7 @@ from vehrecon_jax.energy.observation import Observation
 from vehrecon_jax.energy.visibility import MIN_DEPTH_M, visible_edges
 from vehrecon_jax.geometry.camera import project, project_right
 from vehrecon_jax.geometry.ground import vehicle_to_camera
+from vehrecon_jax.geometry.select_minmax import clip_finite
 from vehrecon_jax.geometry.triangle import index_bits, pack_distance_and_index
 from vehrecon_jax.shape.model import ShapeModel, synthesize
 from vehrecon_jax.state import VehicleState
@@ -53,7 +54,7 @@ def segment_distance_sq_2d(px, py, start, end):
     length_sq = jnp.sum(direction**2)
     inv_length_sq = jnp.where(length_sq > 0, 1.0 / jnp.where(length_sq > 0, length_sq, 1.0), 0.0)
     dx, dy = px - start[0], py - start[1]
-    t = jnp.clip((dx * direction[0] + dy * direction[1]) * inv_length_sq, 0.0, 1.0)
+    t = clip_finite((dx * direction[0] + dy * direction[1]) * inv_length_sq, 0.0, 1.0)
     rx, ry = dx - t * direction[0], dy - t * direction[1]
     return rx * rx + ry * ry
 
@@ -77,7 +78,10 @@ def _scan_edges(pixels, edge_uv, blur_px, edge_in_side, carry_index: bool):
         value = segment_distance_sq_2d(px, py, uv[0], uv[1]) / (2.0 * blur**2)
         if carry_index:
             value = pack_distance_and_index(value, index, bits)
-        return jnp.where(in_side[:, None], jnp.minimum(nearest, value[None, :]), nearest), None
+            return jnp.where(in_side[:, None], jnp.minimum(nearest, value[None, :]), nearest), None
+        # a compare and a select per side (select_minmax), the edge's membership folded in
+        closer = in_side[:, None] & (value[None, :] < nearest)
+        return jnp.where(closer, value[None, :], nearest), None
 
     edges = (jnp.arange(edge_uv.shape[0], dtype=jnp.int32), edge_uv, blur_px, edge_in_side)
     init = jnp.full((4, pixels.shape[0]), empty, int_type if carry_index else pixels.dtype)
