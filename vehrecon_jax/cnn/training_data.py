@@ -31,6 +31,7 @@ One sample:
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
@@ -345,3 +346,29 @@ def template_vehicles(seed: int) -> tuple[np.ndarray, np.ndarray, tuple[str, ...
 
     points, labels = template_exemplars(seed)
     return points, np.array([TYPE_NAMES.index(t) for t in labels]), tuple(TYPE_NAMES)
+
+
+def cad_vehicles(folder: Path, type_names, cache: Path):
+    """CAD vehicles as keypoint sets: the meshes in ``folder`` registered to the topology.
+
+    Returns (N, K, 3) keypoints in V, (N,) indices into ``type_names`` and the model ids. The
+    registration (:func:`vehrecon_jax.shape.annotate.annotate_mesh`) is cached as JSON in
+    ``cache`` (the layout of ``vehrecon synth``'s ``cad_keypoints/``).
+
+    Raises:
+      InputError: no model in ``folder``, or a model's type is not among ``type_names``.
+    """
+    from vehrecon_jax.errors import InputError
+    from vehrecon_jax.synth.vehicles import load_vehicle_library, registered_keypoints_function
+
+    models = load_vehicle_library([folder])
+    names = list(type_names or ())
+    missing = sorted({m.fine_type for m in models} - set(names))
+    if missing:
+        raise InputError(folder, f"types {missing} are not among the network's types {names}")
+    keypoints_of = registered_keypoints_function(cache)
+    if keypoints_of is None:
+        raise InputError(folder, "the shape annotation (CAD registration) is unavailable")
+    points = np.stack([keypoints_of(m) for m in models])
+    types = np.array([names.index(m.fine_type) for m in models])
+    return points, types, [m.name for m in models]

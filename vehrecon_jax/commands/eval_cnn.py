@@ -5,6 +5,14 @@ Renders ``--n-val`` crops of the held-out template vehicle set the weights were 
 size, runs the network and reports (:mod:`vehrecon_jax.cnn.metrics`) ``keypoint_pck_0_1``,
 ``viewpoint_acc_22_5``, ``viewpoint_acc_45``, ``type_top1``, ``type_top2``, ``type_top3`` and
 ``n_crops``; printed and written to ``--json``.
+
+``--cad DIR`` renders the crops from CAD meshes instead (ApolloCar3D JSON, Gazebo folders, plain
+OBJ with sidecars; e.g. the held-out part of ``experiments/cad_split.py``): each mesh is
+registered to the shape topology (:func:`vehrecon_jax.shape.annotate.annotate_mesh`, some
+seconds per mesh, cached as JSON in ``--registrations``, the cache layout of ``vehrecon synth``)
+and the registered vehicle is rendered exactly as the training crops are (the topology surface
+with its parts, not the CAD triangles), so the figures measure how the network generalises to
+unseen vehicle *shapes*. Types are matched by name to the weights' types.
 """
 
 from __future__ import annotations
@@ -30,6 +38,12 @@ def register(subparsers) -> None:
     parser.add_argument("--n-val", type=int, help="crops to render (default: as in training)")
     parser.add_argument("--template-seed", type=int, help="template vehicle set to render")
     parser.add_argument("--seed", type=int, default=10_000, help="rendering seed")
+    parser.add_argument("--cad", type=Path, help="render crops of the CAD meshes in this folder")
+    parser.add_argument(
+        "--registrations",
+        type=Path,
+        help="cache folder of the CAD registrations (default: cad_keypoints/ beside --json)",
+    )
     parser.add_argument("--batch-size", type=int, default=32)
     parser.add_argument("--quiet", action="store_true")
     parser.set_defaults(run=run)
@@ -51,7 +65,12 @@ def evaluate_predictor(predictor, data: dict, batch_size: int) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from vehrecon_jax.cnn.infer import CNNPredictor
-    from vehrecon_jax.cnn.training_data import RenderSettings, render_dataset, template_vehicles
+    from vehrecon_jax.cnn.training_data import (
+        RenderSettings,
+        cad_vehicles,
+        render_dataset,
+        template_vehicles,
+    )
     from vehrecon_jax.data.atomic import atomic_write_text
 
     predictor = CNNPredictor.from_weights(args.weights)
@@ -69,12 +88,20 @@ def run(args: argparse.Namespace) -> int:
         keypoint_sigma=float(cfg.get("keypoint_sigma", 0.02)),
         wireframe_sigma=float(cfg.get("wireframe_sigma", 0.012)),
     )
-    points, types, names = template_vehicles(seed)
-    if predictor.type_names and tuple(predictor.type_names) != tuple(names):
-        raise InputError(args.weights, f"weights' types {predictor.type_names} differ from {names}")
+    if args.cad is not None:
+        cache = args.registrations or Path(args.json).resolve().parent / "cad_keypoints"
+        points, types, model_ids = cad_vehicles(args.cad, predictor.type_names, cache)
+        source = {"cad": str(args.cad), "cad_models": model_ids}
+    else:
+        points, types, names = template_vehicles(seed)
+        if predictor.type_names and tuple(predictor.type_names) != tuple(names):
+            raise InputError(
+                args.weights, f"weights' types {predictor.type_names} differ from {names}"
+            )
+        source = {"template_seed": seed}
     data = render_dataset(points, types, n_val, args.seed, settings, progress=not args.quiet)
     figures = evaluate_predictor(predictor, data, args.batch_size)
-    figures.update(weights=str(args.weights), template_seed=seed, render_seed=args.seed)
+    figures.update(weights=str(args.weights), render_seed=args.seed, **source)
     text = json.dumps(figures, indent=2, sort_keys=True)
     print(text)
     atomic_write_text(args.json, text + "\n")

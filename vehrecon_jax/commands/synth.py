@@ -19,6 +19,7 @@ import numpy as np
 
 from vehrecon_jax.data.atomic import atomic_write_text
 from vehrecon_jax.errors import InputError
+from vehrecon_jax.synth.vehicles import registered_keypoints_function as annotation_function
 
 log = logging.getLogger(__name__)
 
@@ -169,41 +170,3 @@ class FrameJob:
             self.keypoints_of,
         )
         return index, len(frame.vehicles), len(labels)
-
-
-def annotation_function(cache_dir: Path):
-    """VehicleModel -> (K, 3) keypoints in V from the shape package's CAD annotation
-    (:func:`vehrecon_jax.shape.annotate.annotate_mesh`, template registration), computed once per
-    model and cached as JSON in ``cache_dir``; None where that annotation is not available."""
-    try:
-        from vehrecon_jax.shape.annotate import annotate_mesh
-    except ImportError:
-        log.warning("shape annotation unavailable: frames get no ground-truth keypoints")
-        return None
-    import trimesh
-
-    memo: dict[str, np.ndarray] = {}
-
-    def keypoints_of(model) -> np.ndarray:
-        if model.name in memo:
-            return memo[model.name]
-        path = Path(cache_dir) / (model.name.replace("/", "__") + ".json")
-        if path.is_file():
-            keypoints = np.asarray(json.loads(path.read_text())["keypoints_v"], dtype=np.float64)
-        else:
-            mesh = trimesh.Trimesh(model.vertices, model.faces, process=False)
-            annotation = annotate_mesh(mesh, model.fine_type, model.name)
-            keypoints = np.asarray(annotation.keypoints, dtype=np.float64)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            record = {
-                "model": model.name,
-                "type": model.fine_type,
-                "residual_m": float(annotation.residual_m),
-                "keypoints_v": keypoints.round(5).tolist(),
-            }
-            atomic_write_text(path, json.dumps(record))
-            log.info("annotated %s (residual %.3f m)", model.name, annotation.residual_m)
-        memo[model.name] = keypoints
-        return keypoints
-
-    return keypoints_of

@@ -6,12 +6,19 @@ validation crops from a held-out set (``[cnn].val_template_seed``); see
 training state in ``OUT``, so an interrupted run continues with the same command. The weights
 (``OUT/weights.msgpack`` last epoch, ``OUT/best/`` best validation loss) carry their configuration
 in ``cnn.json``.
+
+``--cad DIR --val-cad DIR2`` trains on crops of CAD meshes instead: the meshes of DIR (e.g. the
+learning part of ``experiments/cad_split.py``) for training and those of DIR2 (the held-out part)
+for validation, each registered to the shape topology and rendered like the template vehicles
+(:func:`vehrecon_jax.cnn.training_data.cad_vehicles`; registrations cached in
+``--registrations``, default ``OUT/cad_keypoints``). The type classes are the shape model's.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import logging
 from pathlib import Path
 
@@ -45,6 +52,9 @@ def register(subparsers) -> None:
         help="Keras .h5 or torchvision .pth VGG19 "
         "weights for the input branch (implies --width vgg19, frozen branch)",
     )
+    parser.add_argument("--cad", type=Path, help="train on crops of the CAD meshes in this folder")
+    parser.add_argument("--val-cad", type=Path, help="validate on the CAD meshes in this folder")
+    parser.add_argument("--registrations", type=Path, help="CAD registration cache folder")
     parser.add_argument("--no-resume", action="store_true", help="start afresh")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     parser.set_defaults(run=run)
@@ -85,28 +95,50 @@ def cached_dataset(path: Path, render, progress: bool) -> dict[str, np.ndarray]:
     return data
 
 
-def datasets(cfg, out: Path, progress: bool):
-    from vehrecon_jax.cnn.training_data import RenderSettings, render_dataset, template_vehicles
+def _vehicle_sets(cfg, type_names, cad, val_cad, cache):
+    """(train, val) vehicle sets ``(points, types, tag, description)``: templates or CAD."""
+    from vehrecon_jax.cnn.training_data import cad_vehicles, template_vehicles
+
+    if (cad is None) != (val_cad is None):
+        raise InputError("--cad/--val-cad", "give both (training and held-out CAD meshes) or none")
+    if cad is None:
+        sets = []
+        for seed in (cfg.train_template_seed, cfg.val_template_seed):
+            points, types, _ = template_vehicles(seed)
+            sets.append((points, types, f"t{seed}", f"template vehicles, seed {seed}"))
+        return sets
+    sets = []
+    for folder in (cad, val_cad):
+        points, types, ids = cad_vehicles(folder, type_names, cache)
+        digest = hashlib.sha1("\n".join(ids).encode()).hexdigest()[:8]
+        sets.append((points, types, f"cad{digest}", f"{len(ids)} CAD meshes of {folder}: {ids}"))
+    return sets
+
+
+def datasets(cfg, out: Path, progress: bool, vehicle_sets=None):
+    """Rendered (train, val) crops, cached in ``OUT/data``; template vehicles by default."""
+    from vehrecon_jax.cnn.training_data import RenderSettings, render_dataset
 
     settings = RenderSettings(
         crop_size=cfg.input_size,
         keypoint_sigma=cfg.keypoint_sigma,
         wireframe_sigma=cfg.wireframe_sigma,
     )
-    train_pts, train_types, names = template_vehicles(cfg.train_template_seed)
-    val_pts, val_types, _ = template_vehicles(cfg.val_template_seed)
+    if vehicle_sets is None:
+        vehicle_sets = _vehicle_sets(cfg, None, None, None, None)
+    (train_pts, train_types, train_tag, _), (val_pts, val_types, val_tag, _) = vehicle_sets
     tag = f"s{cfg.input_size}"
     train = cached_dataset(
-        out / "data" / f"train_{tag}_n{cfg.n_train}_t{cfg.train_template_seed}.npz",
+        out / "data" / f"train_{tag}_n{cfg.n_train}_{train_tag}.npz",
         lambda p: render_dataset(train_pts, train_types, cfg.n_train, cfg.seed, settings, p),
         progress,
     )
     val = cached_dataset(
-        out / "data" / f"val_{tag}_n{cfg.n_val}_t{cfg.val_template_seed}.npz",
+        out / "data" / f"val_{tag}_n{cfg.n_val}_{val_tag}.npz",
         lambda p: render_dataset(val_pts, val_types, cfg.n_val, cfg.seed + 10_000, settings, p),
         progress,
     )
-    return train, val, names
+    return train, val
 
 
 def run(args: argparse.Namespace) -> int:
@@ -123,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = config.cnn
     shape = load_shape_model_from_config(config.shape)
     appearance = np.asarray(shape.appearance)
-    if tuple(shape.type_names) != tuple(_template_type_names()):
+    if args.cad is None and tuple(shape.type_names) != tuple(_template_type_names()):
         raise InputError(
             args.config or "shape model",
             f"shape model types {shape.type_names} differ from the rendered "
@@ -149,17 +181,23 @@ def run(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, preprocessing=preprocessing)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    train, val, names = datasets(cfg, out, not args.quiet)
+    cache = args.registrations or out / "cad_keypoints"
+    vehicle_sets = _vehicle_sets(cfg, shape.type_names, args.cad, args.val_cad, cache)
+    train, val = datasets(cfg, out, not args.quiet, vehicle_sets)
     meta = {
         "type_names": list(shape.type_names),
         "keypoint_names": [shape.keypoint_names[i] for i in appearance],
         "cnn_config": dataclasses.asdict(cfg),
         "training_data": {
-            "source": "rendered template vehicles (vehrecon_jax.cnn.training_data)",
+            "source": "rendered "
+            + ("CAD meshes" if args.cad else "template vehicles")
+            + " (vehrecon_jax.cnn.training_data)",
             "n_train": int(len(train["images"])),
             "n_val": int(len(val["images"])),
-            "train_template_seed": cfg.train_template_seed,
-            "val_template_seed": cfg.val_template_seed,
+            "train_vehicles": vehicle_sets[0][3],
+            "val_vehicles": vehicle_sets[1][3],
+            "train_template_seed": None if args.cad else cfg.train_template_seed,
+            "val_template_seed": None if args.cad else cfg.val_template_seed,
         },
         "init_vgg19": str(args.init_vgg19) if args.init_vgg19 else None,
     }
