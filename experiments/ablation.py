@@ -26,6 +26,13 @@ to ``OUT/configs/<variant>.toml``, runs ``vehrecon reconstruct`` with it into
 - ``results.md`` (all of it), ``evaluation/<variant>.json`` (every metric) and
   ``manifest.json`` (every file and the command that made it).
 
+A variant whose effective config (:func:`effective_config`: the active energy terms after the
+pipeline drops the CNN terms, ``refine`` and every other setting) equals an earlier variant's is
+not reconstructed again: it is reported with that variant's results, titled e.g.
+``Base+K+W (= Base)`` in the tables, with ``identical_to`` in the manifest and the ``run`` column
+of ``variants.md`` saying so (``--rerun-identical`` reconstructs it anyway). Without CNN weights
+Base+K+W is then Base's run and Full is Base+S+P+O's.
+
 Example: the smoke run of ``experiments/README.md`` (3 rendered frames, a tiny sampler)::
 
     python experiments/ablation.py --root /tmp/abl_root --out /tmp/abl_out \\
@@ -38,6 +45,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import io
 import json
 import shlex
@@ -57,6 +65,7 @@ from vehrecon_jax.eval.difficulty import DIFFICULTIES
 from vehrecon_jax.eval.kitti_results import evaluate_folder, resolve_label_root
 from vehrecon_jax.eval.pose import DISTANCE_BINS_M
 from vehrecon_jax.eval.tables import POSE_COLUMNS, distance_table
+from vehrecon_jax.pipeline import energy_config_for
 
 CONFIGS = Path(__file__).resolve().parent / "configs"
 
@@ -123,6 +132,13 @@ def parse_args(argv=None) -> argparse.Namespace:
     )
     parser.add_argument("--no-velodyne", action="store_true", help="skip the Velodyne RMSE")
     parser.add_argument("--resume", action="store_true", help="keep frames already reconstructed")
+    parser.add_argument(
+        "--rerun-identical",
+        action="store_true",
+        help="reconstruct every variant even when its effective config (active energy terms, "
+        "refine, everything else) equals an earlier variant's (default: run it once and report "
+        "the later variant as identical)",
+    )
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, help="local Dask cluster of N worker processes")
     where.add_argument("--scheduler", help="Dask scheduler address")
@@ -146,6 +162,43 @@ def variant_config(variant: str, args: argparse.Namespace):
     if args.cnn_weights:
         overrides.setdefault("cnn", {})["weights"] = args.cnn_weights
     return load_config(CONFIGS / f"{variant}.toml", overrides)
+
+
+def effective_config(config):
+    """The config a reconstruction actually runs: the energy section as the pipeline uses it
+    (without CNN weights the CNN terms are dropped,
+    :func:`vehrecon_jax.pipeline.energy_config_for`), its terms as an unordered set and the
+    variant name neutralised, everything else unchanged.
+
+    Two variants with equal effective configs run the same terms with the same weights, sampler
+    (``refine`` included), detector, shape model, CNN and per-frame seeds; only the order in which
+    the terms are summed may differ (e.g. Full without CNN sums 3d + position + shape, Base+S+P+O
+    3d + shape + position).
+    """
+    energy = energy_config_for(config.energy, has_cnn=bool(config.cnn.weights))
+    terms = tuple(sorted(active_terms(energy)))
+    energy = dataclasses.replace(energy, variant="base", terms=terms)
+    return dataclasses.replace(config, energy=energy)
+
+
+def identical_variants(configs: dict) -> dict:
+    """{variant: the first earlier variant with the same :func:`effective_config`, or None}, in
+    the order of ``configs``."""
+    first: dict = {}
+    twins = {}
+    for variant, config in configs.items():
+        key = effective_config(config)
+        twins[variant] = first.get(key)
+        first.setdefault(key, variant)
+    return twins
+
+
+def display_titles(twins: dict) -> dict:
+    """Table titles: a variant reported from an earlier variant's run says so, e.g.
+    ``Base+K+W (= Base)``."""
+    return {
+        v: VARIANT_TITLES[v] + (f" (= {VARIANT_TITLES[t]})" if t else "") for v, t in twins.items()
+    }
 
 
 def reconstruct_argv(args, config_path: Path, run_dir: Path) -> list[str]:
@@ -205,15 +258,18 @@ def _csv(header: list[str], rows: list[list], command: str) -> str:
     return buffer.getvalue()
 
 
-def summary_table(results_by_variant: dict, columns) -> tuple[str, list[str], list[list]]:
+def summary_table(
+    results_by_variant: dict, columns, titles: dict | None = None
+) -> tuple[str, list[str], list[list]]:
     """Rows (difficulty, variant) of ``columns``: Markdown text, CSV header and CSV rows."""
+    titles = VARIANT_TITLES | (titles or {})
     header = ["difficulty", "variant", *[title for _, title, _ in columns]]
     md_rows, csv_rows = [], []
     for d in DIFFICULTIES:
         for variant, results in results_by_variant.items():
             values = [results[d].get(key) for key, _, _ in columns]
             md_rows.append(
-                [d, VARIANT_TITLES[variant]]
+                [d, titles[variant]]
                 + [_fmt(v, digits) for v, (_, _, digits) in zip(values, columns, strict=True)]
             )
             csv_rows.append([d, variant, *values])
@@ -221,11 +277,14 @@ def summary_table(results_by_variant: dict, columns) -> tuple[str, list[str], li
     return _markdown(header, md_rows), csv_header, csv_rows
 
 
-def distance_tables(results_by_variant: dict) -> tuple[str, list[str], list[list]]:
+def distance_tables(
+    results_by_variant: dict, titles: dict | None = None
+) -> tuple[str, list[str], list[list]]:
+    titles = VARIANT_TITLES | (titles or {})
     md = []
     csv_rows = []
     for variant, results in results_by_variant.items():
-        md.append(f"#### {VARIANT_TITLES[variant]}\n\n{distance_table(results)}")
+        md.append(f"#### {titles[variant]}\n\n{distance_table(results)}")
         for d in DIFFICULTIES:
             for row in results[d]["by_distance"]:
                 sigma, perp = row["sigma_x_m"], row["perpendicular_m"]
@@ -238,8 +297,12 @@ def distance_tables(results_by_variant: dict) -> tuple[str, list[str], list[list
     return "\n\n".join(md), header, csv_rows
 
 
-def variants_table(provenance: dict, configs: dict) -> tuple[str, list[str], list[list]]:
+def variants_table(
+    provenance: dict, configs: dict, twins: dict | None = None
+) -> tuple[str, list[str], list[list]]:
     header = ["variant", "terms named", "terms active", "frames", "vehicles", "detector", "CNN"]
+    header.append("run")
+    twins = twins or {}
     md_rows, csv_rows = [], []
     for variant, info in provenance.items():
         named = ", ".join(active_terms(configs[variant].energy))
@@ -247,7 +310,13 @@ def variants_table(provenance: dict, configs: dict) -> tuple[str, list[str], lis
         detector = ", ".join(info.get("detector", [])) or "-"
         cnn = ", ".join(info.get("cnn_weights", [])) or "-"
         refine = " + refine" if configs[variant].smc.refine else ""
-        row = [named + refine, active, info["frames"], info["vehicles"], detector, cnn]
+        twin = twins.get(variant)
+        run = (
+            f"identical effective config to {VARIANT_TITLES[twin]}: not rerun, its results"
+            if twin
+            else "reconstructed"
+        )
+        row = [named + refine, active, info["frames"], info["vehicles"], detector, cnn, run]
         md_rows.append([VARIANT_TITLES[variant], *map(str, row)])
         csv_rows.append([variant, *row])
     return _markdown(header, md_rows), header, csv_rows
@@ -256,8 +325,12 @@ def variants_table(provenance: dict, configs: dict) -> tuple[str, list[str], lis
 # -- figures --------------------------------------------------------------------------------------
 
 
-def velodyne_figure(path: Path, results_by_variant: dict, command: str) -> None:
-    """Mean Velodyne RMSE per distance bin, one line per variant, one panel per difficulty."""
+def velodyne_figure(
+    path: Path, results_by_variant: dict, command: str, labels_by_variant: dict | None = None
+) -> None:
+    """Mean Velodyne RMSE per distance bin, one line per variant, one panel per difficulty
+    (``labels_by_variant``: legend labels, default the variants' titles)."""
+    legend = VARIANT_TITLES | (labels_by_variant or {})
     import matplotlib
 
     matplotlib.use("Agg")
@@ -287,7 +360,7 @@ def velodyne_figure(path: Path, results_by_variant: dict, command: str) -> None:
                 np.asarray(centres)[finite],
                 np.asarray(means)[finite],
                 marker="o",
-                label=VARIANT_TITLES[variant],
+                label=legend[variant],
             )
         ax.set_title(d)
         ax.set_ylabel("mean Velodyne RMSE [m]")
@@ -382,12 +455,30 @@ def main(argv=None) -> int:
     out: Path = args.out
     pose_types = tuple(t.strip() for t in args.pose_types.split(",") if t.strip())
     manifest: dict = {"command": command, "files": {}, "runs": {}}
-    results_by_variant, provenance, configs = {}, {}, {}
+    results_by_variant, provenance = {}, {}
+    configs = {variant: variant_config(variant, args) for variant in variants}
+    twins = dict.fromkeys(variants) if args.rerun_identical else identical_variants(configs)
+    titles = display_titles(twins)
     for variant in variants:
-        config = variant_config(variant, args)
-        configs[variant] = config
+        config = configs[variant]
         config_path = out / "configs" / f"{variant}.toml"
         atomic_write_text(config_path, dumps_toml(config))
+        evaluation = out / "evaluation" / f"{variant}.json"
+        twin = twins[variant]
+        if twin is not None:
+            # Same effective config as an earlier variant: its run is this variant's run.
+            results_by_variant[variant] = results_by_variant[twin]
+            provenance[variant] = provenance[twin]
+            atomic_write_text(evaluation, json.dumps(results_by_variant[twin], indent=1) + "\n")
+            manifest["runs"][variant] = {
+                "identical_to": twin,
+                "reason": "same effective config (active energy terms, refine and every other "
+                "setting); not reconstructed, the results are those of " + twin,
+                "evaluation": str(evaluation.relative_to(out)),
+                **provenance[twin],
+            }
+            print(f"{variant}: identical effective config to {twin}, not rerun")
+            continue
         run_dir = out / "runs" / variant
         argv_reconstruct = reconstruct_argv(args, config_path, run_dir)
         started = time.perf_counter()
@@ -405,7 +496,6 @@ def main(argv=None) -> int:
         )
         results_by_variant[variant] = results
         provenance[variant] = run_provenance(run_dir)
-        evaluation = out / "evaluation" / f"{variant}.json"
         atomic_write_text(evaluation, json.dumps(results, indent=1) + "\n")
         manifest["runs"][variant] = {
             "command": shlex.join(["vehrecon", *argv_reconstruct]),
@@ -428,30 +518,44 @@ def main(argv=None) -> int:
     table(
         "variants",
         "Variants and the energy terms that were active",
-        variants_table(provenance, configs),
+        variants_table(provenance, configs, twins),
     )
     table(
         "pose",
         "Pose (Tab. PoseResults) and 2D detection (devkit AP/AOS/OS, R40)",
-        summary_table(results_by_variant, POSE_COLUMNS),
+        summary_table(results_by_variant, POSE_COLUMNS, titles),
     )
     table(
         "shape",
         "Shape and type (Tabs. EvalShapeKITTI, EvalShapeIcsens, CategoryClassResults)",
-        summary_table(results_by_variant, SHAPE_COLUMNS),
+        summary_table(results_by_variant, SHAPE_COLUMNS, titles),
     )
     table(
         "lateral_longitudinal",
         "Lateral / longitudinal position (Tab. EvalLongLat)",
-        summary_table(results_by_variant, LATLON_COLUMNS),
+        summary_table(results_by_variant, LATLON_COLUMNS, titles),
     )
-    table("distance", "By distance (Tab. ResultsDistance)", distance_tables(results_by_variant))
+    table(
+        "distance",
+        "By distance (Tab. ResultsDistance)",
+        distance_tables(results_by_variant, titles),
+    )
 
-    velodyne_figure(out / "velodyne_rmse_vs_distance.png", results_by_variant, command)
-    type_variant = "full" if "full" in results_by_variant else variants[-1]
-    scores, uniform = matched_type_scores(
-        out / "runs" / type_variant, results_by_variant[type_variant]
+    # One line per run: a variant identical to an earlier one shares its line and label.
+    own_runs = [v for v in variants if twins[v] is None]
+    legend = {
+        v: " = ".join(VARIANT_TITLES[w] for w in variants if w == v or twins[w] == v)
+        for v in own_runs
+    }
+    velodyne_figure(
+        out / "velodyne_rmse_vs_distance.png",
+        {v: results_by_variant[v] for v in own_runs},
+        command,
+        legend,
     )
+    type_variant = "full" if "full" in results_by_variant else variants[-1]
+    type_run = twins[type_variant] or type_variant
+    scores, uniform = matched_type_scores(out / "runs" / type_run, results_by_variant[type_variant])
     type_score_figure(out / "type_scores.png", scores, uniform, command)
     for name in ("velodyne_rmse_vs_distance.png", "type_scores.png"):
         manifest["files"][name] = command
@@ -461,7 +565,7 @@ def main(argv=None) -> int:
         "- `velodyne_rmse_vs_distance.png`: mean Velodyne RMSE per distance bin and variant "
         "(Fig. VeloEval)\n"
         f"- `type_scores.png`: #1 type score and #2/#1 ratio of the matched vehicles of variant "
-        f"{VARIANT_TITLES[type_variant]} (Figs. CategoryBranchHist, Top1Top2Prop)"
+        f"{titles[type_variant]} (Figs. CategoryBranchHist, Top1Top2Prop)"
         + (": every distribution uniform, no CNN weights\n" if uniform else "\n")
     )
     sections.append(figures)

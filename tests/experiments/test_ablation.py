@@ -98,3 +98,95 @@ def test_type_scores_and_figures(ablation, results, tmp_path):
     ablation.velodyne_figure(tmp_path / "velodyne.png", {"base": results}, "cmd")
     for name in ("types.png", "velodyne.png"):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _committed_configs(overrides=None):
+    return {
+        v: load_config(SCRIPT.parent / "configs" / f"{v}.toml", overrides or {})
+        for v in ("base", "base_s", "base_s_p_o", "base_k_w", "full", "full_refine")
+    }
+
+
+def test_without_cnn_the_cnn_variants_are_identical_to_earlier_ones(ablation):
+    configs = _committed_configs()
+    assert not any(c.cnn.weights for c in configs.values())
+    twins = ablation.identical_variants(configs)
+    # base_k_w without keypoint/wireframe is (3d, shape_mean) = base; full without keypoint,
+    # wireframe, orientation is {3d, position, shape} = base_s_p_o without orientation;
+    # full_refine differs from both by refine.
+    assert twins == {
+        "base": None,
+        "base_s": None,
+        "base_s_p_o": None,
+        "base_k_w": "base",
+        "full": "base_s_p_o",
+        "full_refine": None,
+    }
+    titles = ablation.display_titles(twins)
+    assert titles["base_k_w"] == "Base+K+W (= Base)" and titles["base"] == "Base"
+
+
+def test_with_cnn_weights_every_variant_is_its_own_run(ablation):
+    twins = ablation.identical_variants(_committed_configs({"cnn": {"weights": "some/cnn"}}))
+    assert set(twins.values()) == {None}
+
+
+def test_any_other_difference_keeps_variants_apart(ablation):
+    configs = _committed_configs()
+    configs["base_k_w"] = load_config(
+        SCRIPT.parent / "configs" / "base_k_w.toml", {"energy": {"w_3d": 0.5}}
+    )
+    assert ablation.identical_variants(configs)["base_k_w"] is None
+    key = ablation.effective_config(configs["full"])
+    assert key.energy.terms == ("3d", "position", "shape") and key.smc.refine is False
+
+
+def test_tables_name_the_variant_a_run_stands_for(ablation, results, tmp_path):
+    twins = {"base": None, "base_k_w": "base"}
+    titles = ablation.display_titles(twins)
+    markdown, _, rows = ablation.summary_table(
+        {"base": results, "base_k_w": results}, POSE_COLUMNS, titles
+    )
+    assert "| easy | Base+K+W (= Base) | 2 |" in markdown
+    assert [r[1] for r in rows[:2]] == ["base", "base_k_w"]  # CSV keeps the variant ids
+    distance, _, _ = ablation.distance_tables({"base_k_w": results}, titles)
+    assert "#### Base+K+W (= Base)" in distance
+    info = {"active_terms": [("3d", "shape_mean")], "frames": 1, "vehicles": 2}
+    configs = _committed_configs()
+    _, _, variant_rows = ablation.variants_table({"base": info, "base_k_w": info}, configs, twins)
+    assert variant_rows[0][-1] == "reconstructed"
+    assert variant_rows[1][-1].startswith("identical effective config to Base")
+
+
+def test_main_reconstructs_identical_variants_once(ablation, results, tmp_path, monkeypatch):
+    calls = []
+
+    def fake_reconstruct(argv):
+        run_dir = Path(argv[argv.index("--out") + 1])
+        (run_dir / "json").mkdir(parents=True, exist_ok=True)
+        document = {"energy_terms": ["3d"], "vehicles": [{}], "detector": "labels"}
+        (run_dir / "json" / "000000.json").write_text(json.dumps(document))
+        calls.append(run_dir.name)
+        return 0
+
+    monkeypatch.setattr(ablation.cli, "main", fake_reconstruct)
+    monkeypatch.setattr(ablation, "evaluate_folder", lambda *a, **k: results)
+    monkeypatch.setattr(ablation, "resolve_label_root", lambda root: root)
+    out = tmp_path / "out"
+    argv = ["--root", str(tmp_path), "--out", str(out), "--detector", "labels"]
+    assert ablation.main(argv) == 0
+    assert calls == ["base", "base_s", "base_s_p_o", "full_refine"]
+    for variant in ("base_k_w", "full"):
+        assert json.loads((out / "evaluation" / f"{variant}.json").read_text()) == json.loads(
+            (
+                out
+                / "evaluation"
+                / f"{ablation.identical_variants(_committed_configs())[variant]}.json"
+            ).read_text()
+        )
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["runs"]["full"]["identical_to"] == "base_s_p_o"
+    assert "Full (= Base+S+P+O)" in (out / "pose.md").read_text()
+    calls.clear()
+    assert ablation.main([*argv, "--rerun-identical", "--variants", "base,base_k_w"]) == 0
+    assert calls == ["base", "base_k_w"]
