@@ -42,7 +42,9 @@ BC_EPSILON = 1e-6
 
 def bhattacharyya_coefficient(sqrt_a: jnp.ndarray, sqrt_b: jnp.ndarray) -> jnp.ndarray:
     """BC of two non-negative maps given their square roots; 0 when either map is all zeros."""
-    numerator = jnp.sum(sqrt_a * sqrt_b)
+    # The select keeps XLA from turning this product-sum into a dot: under the sampler's vmap
+    # over vehicles that dot ran 3x slower than the whole blurred-image computation (measured).
+    numerator = jnp.sum(jnp.where(sqrt_b > 0, sqrt_a * sqrt_b, 0.0))
     norm_sq = jnp.sum(sqrt_a**2) * jnp.sum(sqrt_b**2)
     safe = jnp.where(norm_sq > 0, norm_sq, 1.0)
     return jnp.where(norm_sq > 0, numerator / jnp.sqrt(safe), 0.0)
