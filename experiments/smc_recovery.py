@@ -7,6 +7,8 @@ errors, the estimate's energy and the energy at the true state.
 
     .venv/bin/python experiments/smc_recovery.py --variants full,base
     .venv/bin/python experiments/smc_recovery.py --variants full --wireframes --refine
+    .venv/bin/python experiments/smc_recovery.py --variants full --per-term \
+        --terms 3d,keypoint,position,orientation,shape
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tests.inference import synthetic_scene  # noqa: E402
 from vehrecon_jax.config import EnergyConfig, SMCConfig  # noqa: E402
-from vehrecon_jax.energy.total import make_energy_fn  # noqa: E402
+from vehrecon_jax.energy.total import energy_terms, make_energy_fn  # noqa: E402
 from vehrecon_jax.inference.batching import (  # noqa: E402
     OBSERVATION_PAD_VALUES,
     OBSERVATION_VARIABLE_AXES,
@@ -43,6 +45,9 @@ def main() -> int:
     parser.add_argument("--seed-separation", type=float, default=0.0)
     parser.add_argument("--key", type=int, default=0)
     parser.add_argument("--terms", default="", help="comma-separated term subset (overrides)")
+    parser.add_argument(
+        "--per-term", action="store_true", help="also each term's value at the estimate and at s*"
+    )
     args = parser.parse_args()
 
     model = load_shape_model()
@@ -90,6 +95,18 @@ def main() -> int:
             "energy": np.round(np.asarray(result.energy, float), 2).tolist(),
             "energy_at_truth": [round(float(energy(s.truth, s.observation)), 2) for s in scenes],
         }
+        if args.per_term:  # which terms favour the estimate over s*, and by how much
+            cfg = EnergyConfig(variant=variant, terms=terms)
+            term_values = jax.jit(lambda s, o, cfg=cfg: energy_terms(s, o, model, cfg))
+            estimates = [
+                jax.tree.map(lambda x, i=i: x[i], result.estimate) for i in range(len(scenes))
+            ]
+            truths = [s.truth for s in scenes]
+            for key, states in (("terms_at_estimate", estimates), ("terms_at_truth", truths)):
+                values = [
+                    term_values(st, sc.observation) for st, sc in zip(states, scenes, strict=True)
+                ]
+                row[key] = {n: [round(float(v[n]), 3) for v in values] for n in values[0]}
         print(json.dumps(row))
     return 0
 

@@ -2,7 +2,9 @@
 
 Ten random true states s* (fixed seeds; t* 8-18 m ahead and up to 4 m aside, theta* uniform,
 gamma* = a random type's mode + N(0, 0.3)), each observed as ``synthetic_scene`` describes
-(visible surface points with 0.5 px stereo depth noise, keypoint blobs, free-space grid,
+(visible surface points with 0.5 px stereo depth noise; keypoint heatmaps as the CNN is trained
+to output them, on its 224 px crop, pooled to the energy's 56 px; a free-space grid built by the
+pipeline's code from a per-pixel stereo cloud of the vehicle and the road with the same noise;
 viewpoint and type distributions). The initial particle comes from
 :func:`~vehrecon_jax.inference.initialisation.initial_particle`; for every second vehicle its
 heading is turned by 180 degrees (an initial guess opposite to the truth, which the +-180 deg
@@ -13,20 +15,43 @@ Full variant: the wireframe heatmaps of these scenes are empty, which makes E_W 
 energy's rule for zero heatmaps; checked below), so the Full energy is evaluated without that
 term (``EnergyConfig.terms``) to save its cost; the values are identical.
 
+Where the Full energy's minimum lies (grid scan of each term over t* +- 0.5 m in 2.5 cm steps
+and theta* +- 5 deg in 1 deg steps, gamma = gamma* fixed; offset of the minimum from t*):
+
+- The earlier version of these scenes (16 px heatmaps with blobs sampled at the heatmap pixel
+  centres, sigma 1.5 heatmap px; free space from a noise-free road lattice of 4 points per cell
+  plus only the 300 subsampled vehicle points) moved it: E_3D alone 0.00-0.11 m (the 3D term's
+  own, unchanged below), E_3D + E_K 0.04-0.21 m (a bilinear interpolant of a sampled blob peaks
+  at a heatmap pixel centre, half a 16 px pixel being 0.1-0.2 m here), E_3D + E_P 0.00-0.21 m
+  and 4 deg (E_P(s*) 0.08-0.40: cells the box partly covers holding road points but no vehicle
+  point, rho = 1), all terms 0.03-0.29 m. In 7 of 10 runs the estimate's energy was below E(s*).
+- These scenes: E_3D + E_K 0.00-0.08 m, E_3D + E_P 0.00-0.09 m (E_P(s*) <= 0.008 except seed 3,
+  0.11), all terms 0.00-0.08 m and 0 deg in every scene.
+
 Measured (seeds 0-9, key 0; on the template-learned default shape model):
-- Full: t error 0.22 0.03 0.12 0.12 0.30 0.15 0.31 0.11 0.12 0.25 m (8/10 within 0.25 m),
-  theta error 6.5 3.1 1.0 2.0 4.0 3.2 3.3 3.1 2.0 0.8 deg (9/10 within 5 deg; all five
-  flipped initialisations recovered). The issue's target (9/10 within 0.25 m) is not met: in
-  7 of 10 scenes the estimate's energy is *below* the energy at s*, so the energy's minimum
-  itself lies off s* (at s* the position prior and the keypoint term have non-zero gradients:
-  road points in cells the car partly covers, and blobs sampled on a coarse 16 px grid); the
-  other three estimates are within 0.5 of E(s*).
-- Base (E_3D + mean-shape prior): t error 0.40 0.15 0.33 0.29 0.50 0.17 0.35 0.36 0.57 0.16 m
-  (9/10 within 0.5 m); its heading is ambiguous front/back (no appearance terms), as expected.
-The assertions below hold these figures with a small margin.
+
+- Full, the paper's sampler alone: t error 0.07 0.14 0.42 0.15 0.12 0.40 0.04 0.19 0.27 0.33 m
+  (6/10 within 0.25 m), theta error 0.2 1.9 0.7 1.9 6.8 2.1 1.6 2.5 4.3 2.5 deg (9/10 within
+  5 deg; all five flipped initialisations recovered). The issue's target (9/10 within 0.25 m)
+  is not met by sampling alone, and no longer because of the energy: in all ten scenes the
+  estimate's energy is *above* E(s*) (by 0.25-1.17), almost all of it in E_K (0.53-0.92 above
+  its value at s*, while the shape prior is 0.0-0.6 below): the faithful keypoint maps make
+  E_K a set of narrow wells (blob sigma about 0.1 m on the car), which 2,200 uniform samples
+  over 3 + n_s dimensions, with final intervals of +-0.29 m and +-35 deg, do not hit.
+- Full with the optional gradient refinement of the final seeds (``SMCConfig.refine``, Adam, 50
+  steps; the same sampler first): t error 0.07 0.05 0.12 0.03 0.06 0.19 0.06 0.05 0.15 0.09 m
+  (10/10 within 0.25 m), theta error 0.7 0.3 1.5 0.1 1.4 0.1 0.7 0.1 0.1 0.1 deg (10/10 within
+  5 deg): the issue's criterion holds for the Full energy once the sampler's result is refined.
+- Base (E_3D + mean-shape prior; its inputs are unchanged): t error 0.40 0.15 0.33 0.29 0.50
+  0.17 0.35 0.36 0.57 0.16 m (9/10 within 0.5 m); its heading is ambiguous front/back (no
+  appearance terms), as expected.
+The assertions below hold these figures with a small margin (the refined run: the issue's
+criterion).
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -67,7 +92,7 @@ def errors(result, scenes):
     return t_error, h_error
 
 
-def run(problem, energy_config):
+def run(problem, energy_config, smc=SMC):
     model, scenes, initials = problem
     energy_fn = energy_total.make_energy_fn(model, energy_config)
     result = infer_vehicles(
@@ -75,11 +100,16 @@ def run(problem, energy_config):
         initials,
         [s.observation for s in scenes],
         energy_fn,
-        SMC,
+        smc,
         OBSERVATION_VARIABLE_AXES,
         pad_values=OBSERVATION_PAD_VALUES,
     )
     return result, energy_fn
+
+
+def truth_energies(energy_fn, scenes):
+    energy = jax.jit(energy_fn)
+    return np.array([float(energy(s.truth, s.observation)) for s in scenes])
 
 
 def test_initial_headings_include_opposite_guesses(problem):
@@ -91,6 +121,7 @@ def test_initial_headings_include_opposite_guesses(problem):
 
 
 def test_full_variant_recovers_pose(problem):
+    """The paper's sampler alone (see the module doc for why 6/10, not 9/10, within 0.25 m)."""
     model, scenes, _ = problem
     full = EnergyConfig(variant="full")
     wireframe = energy_total.TERMS["wireframe"]
@@ -98,15 +129,27 @@ def test_full_variant_recovers_pose(problem):
         assert float(wireframe(scene.truth, scene.observation, model, full)) == 0.0
     result, energy_fn = run(problem, EnergyConfig(terms=FULL_TERMS))
     t_error, h_error = errors(result, scenes)
-    assert np.sum(t_error < 0.25) >= 8 and t_error.max() < 0.4, t_error
+    assert np.sum(t_error < 0.25) >= 6 and t_error.max() < 0.5, t_error
     assert np.sum(h_error < 5.0) >= 9 and h_error.max() < 10.0, h_error
     assert np.all(h_error[1::2] < 10.0), h_error  # the opposite initial guesses
-    energy = jax.jit(energy_fn)
-    truth_energy = np.array([float(energy(s.truth, s.observation)) for s in scenes])
-    assert np.all(np.asarray(result.energy) <= truth_energy + 0.6)
+    truth_energy = truth_energies(energy_fn, scenes)
+    assert np.all(np.asarray(result.energy) <= truth_energy + 1.4)
     assert np.all(
         np.asarray(result.energy) <= np.asarray(result.trace.population_best_energy[:, 0])
     )
+
+
+def test_full_variant_with_refinement_meets_the_issue_criterion(problem):
+    """The same sampler, then gradient refinement of its n_b final seeds: 9/10 within 0.25 m
+    and 5 deg (measured 10/10, the largest errors 0.19 m and 1.5 deg)."""
+    _, scenes, _ = problem
+    smc = dataclasses.replace(SMC, refine=True)
+    result, energy_fn = run(problem, EnergyConfig(terms=FULL_TERMS), smc)
+    t_error, h_error = errors(result, scenes)
+    assert np.sum((t_error < 0.25) & (h_error < 5.0)) >= 9, (t_error, h_error)
+    assert t_error.max() < 0.3 and h_error.max() < 5.0, (t_error, h_error)
+    assert np.all(np.asarray(result.energy) <= np.asarray(result.sampled_energy) + 1e-6)
+    assert np.all(np.asarray(result.energy) <= truth_energies(energy_fn, scenes) + 0.6)
 
 
 def test_base_variant_recovers_position(problem):
