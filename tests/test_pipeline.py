@@ -11,6 +11,7 @@ from vehrecon_jax.config import load_config
 from vehrecon_jax.data.kitti import KittiDataset
 from vehrecon_jax.pipeline import Reconstructor, energy_config_for, vehicle_dimensions
 from vehrecon_jax.shape import load_shape_model
+from vehrecon_jax.state import VehicleState
 
 #: A small sampler: the tests check plumbing and determinism, the paper's settings run in demo.
 SMALL_SMC = {"n_particles": 60, "n_iterations": 4, "n_seeds": 6}
@@ -80,3 +81,33 @@ def test_images_of_different_size_rejected(reconstructor, frame_result):
     left, right = frame.load_stereo()
     with pytest.raises(ValueError, match="differ in size"):
         reconstructor.reconstruct_frame(left, right[:, :-1], frame.load_calib())
+
+
+def test_estimate_not_beaten_by_itself_turned_front_to_back(frame_result, reconstructor):
+    """The front/back check: no estimate has a higher energy than its 180-degree twin."""
+    _, result = frame_result
+    states = VehicleState(
+        *(
+            np.stack([np.asarray(getattr(e.state, f)) for e in result.estimates])
+            for f in VehicleState._fields
+        )
+    )
+    turned = states._replace(
+        heading=((states.heading.astype(np.float64) + 2 * np.pi) % (2 * np.pi) - np.pi).astype(
+            np.float32
+        )
+    )
+    turned_terms = reconstructor._per_vehicle_terms(turned, result.observations)
+    for estimate, terms in zip(result.estimates, turned_terms, strict=True):
+        assert estimate.energy == pytest.approx(reconstructor._total(estimate.terms), abs=1e-5)
+        assert reconstructor._total(terms) >= estimate.energy - 1e-5
+        assert estimate.to_json()["turned_front_back"] == estimate.turned
+
+
+def test_position_prior_grid_only_loses_ground_seen_under_vehicles(frame_result, reconstructor):
+    frame, result = frame_result
+    left, right = frame.load_stereo()
+    plain = reconstructor.layout(left, right, frame.load_calib().rig).free_space
+    grid = result.layout.free_space
+    np.testing.assert_array_equal(grid.n_object, plain.n_object)
+    assert np.all(grid.n_ground <= plain.n_ground) and grid.n_ground.sum() < plain.n_ground.sum()

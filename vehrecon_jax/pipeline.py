@@ -25,8 +25,9 @@ import numpy as np
 from vehrecon_jax.config import Config, EnergyConfig
 from vehrecon_jax.data.kitti import Calibration, Label
 from vehrecon_jax.detect.detection import Detection
+from vehrecon_jax.detect.under_vehicle import grid_without, ground_under_vehicles
 from vehrecon_jax.energy.observation import Observation, freespace_window, make_observation
-from vehrecon_jax.energy.total import active_terms, energy_terms, make_energy_fn
+from vehrecon_jax.energy.total import active_terms, energy_terms, make_energy_fn, weight
 from vehrecon_jax.errors import InputError
 from vehrecon_jax.geometry.camera import StereoRig, project
 from vehrecon_jax.geometry.ground import GroundFrame, vehicle_to_camera
@@ -77,6 +78,8 @@ class VehicleEstimate:
       keypoints: (K, 3) keypoints of M(s) in C.
       keypoints_v: (K, 3) keypoints of M(gamma) in the vehicle frame V.
       label: the KITTI label row of the estimate (camera-0 frame, as KITTI).
+      turned: the sampler's result turned by 180 degrees had the lower energy and was taken
+        instead (``Reconstructor.front_back_check``).
     """
 
     detection: Detection
@@ -90,6 +93,7 @@ class VehicleEstimate:
     keypoints: np.ndarray
     keypoints_v: np.ndarray
     label: Label
+    turned: bool = False
 
     def to_json(self) -> dict:
         return {
@@ -103,6 +107,7 @@ class VehicleEstimate:
             "energy_terms": self.terms,
             "sampled_energy": self.sampled_energy,
             "best_energy_seen": self.best_energy,
+            "turned_front_back": self.turned,
             "detection_box": list(self.detection.box),
             "detection_score": self.detection.score,
             "detection_source": self.detection.source,
@@ -123,7 +128,9 @@ class FrameResult:
     """Everything one frame produced, intermediates included.
 
     ``skipped`` lists (detection index, reason) for detections that could not be fitted (no
-    stereo points, ...); ``timings`` holds seconds per stage.
+    stereo points, ...); ``timings`` holds seconds per stage. ``layout.free_space`` is the grid
+    the position prior read: without the ground seen under the detected vehicles when
+    ``Reconstructor.clear_under_vehicles`` (the detector ran on the full grid).
     """
 
     layout: SceneLayout
@@ -213,9 +220,21 @@ class Reconstructor:
       cnn: a CNN predictor with ``predict(left, right, boxes_l, boxes_r, heatmap_size)``, or None
         for no CNN: then the CNN's observations are uninformative (zero heatmaps, uniform
         viewpoint and type distributions), which makes the CNN terms constant.
+      clear_under_vehicles: leave the ground points seen under the detected vehicles out of the
+        free-space grid of the position prior (:meth:`free_space_for_prior`); False: the grid
+        of the scene layout as it is (the paper's rule, for comparison).
+      front_back_check: compare each result with itself turned by 180 degrees and keep the
+        lower energy (:meth:`_turn_if_lower`); False: the sampler's result as it is.
     """
 
-    def __init__(self, config: Config = DEFAULT_CONFIG, model: ShapeModel | None = None, cnn=None):
+    def __init__(
+        self,
+        config: Config = DEFAULT_CONFIG,
+        model: ShapeModel | None = None,
+        cnn=None,
+        clear_under_vehicles: bool = True,
+        front_back_check: bool = True,
+    ):
         if model is None:
             from vehrecon_jax.shape import load_shape_model_from_config
 
@@ -223,6 +242,8 @@ class Reconstructor:
         self.config = config
         self.model = model
         self.cnn = cnn
+        self.clear_under_vehicles = clear_under_vehicles
+        self.front_back_check = front_back_check
         self.energy_config = energy_config_for(config.energy, has_cnn=cnn is not None)
         self.energy_fn = make_energy_fn(model, self.energy_config)
         energy_config = self.energy_config
@@ -281,6 +302,27 @@ class Reconstructor:
             kept.append(index)
             observations.append(observation)
         return kept, observations, skipped
+
+    def free_space_for_prior(
+        self, layout: SceneLayout, detections: Sequence[Detection], image_shape
+    ) -> SceneLayout:
+        """The layout with the ground points seen under the detected vehicles left out of the
+        free-space grid (:mod:`vehrecon_jax.detect.under_vehicle`): the grid the position prior
+        reads, and the one :class:`FrameResult` keeps."""
+        removed = ground_under_vehicles(
+            layout.cloud,
+            layout.ground.labels,
+            detections,
+            image_shape,
+            tolerance_px=self.config.stereo.sigma_disparity_px,
+            tolerance_m=self.config.scene.cell_size_m,
+        )
+        if removed.size == 0:
+            return layout
+        grid = grid_without(
+            layout.cloud, layout.ground.labels, layout.frame, removed, self.config.scene
+        )
+        return layout._replace(free_space=grid)
 
     def observation(
         self, layout: SceneLayout, rig: StereoRig, stereo: VehicleObservation, cnn_prediction=None
@@ -375,6 +417,8 @@ class Reconstructor:
             detections = self.detect(layout, rig, labels, detections_path, image_shape)
         detections = list(detections)
         kept, stereo_obs, skipped = self.vehicle_points(layout, detections, image_shape)
+        if self.clear_under_vehicles and kept:
+            layout = self.free_space_for_prior(layout, [detections[i] for i in kept], image_shape)
         timings["detection_s"] = time.perf_counter() - started
 
         started = time.perf_counter()
@@ -409,13 +453,46 @@ class Reconstructor:
             )
             result = jax.device_get(result)
             terms = self._per_vehicle_terms(result.estimate, observations)
+            turned = [False] * len(observations)
+            if self.front_back_check:
+                result, terms, turned = self._turn_if_lower(result, terms, observations)
             estimates = self._estimates(
                 result, terms, [detections[i] for i in kept], observations, layout, rig, image_shape
             )
+            for estimate, was_turned in zip(estimates, turned, strict=True):
+                estimate.turned = was_turned
         timings["inference_s"] = time.perf_counter() - started
         return FrameResult(
             layout, rig, detections, observations, estimates, skipped, timings, self.cnn is not None
         )
+
+    def _total(self, terms: dict[str, float]) -> float:
+        return float(sum(weight(self.energy_config, name) * v for name, v in terms.items()))
+
+    def _turn_if_lower(self, result, terms, observations):
+        """Each estimate against itself turned by 180 degrees (same t and gamma): the lower
+        energy wins. The 3D term of a car is nearly symmetric front to back, and the sampler's
+        seeds gather in one of the two modes within a few iterations, not always the lower one
+        (KITTI 000046 before the free-space fix: 1.053 turned against 1.062,
+        ``docs/pipeline/README.md``).
+        One extra energy evaluation per vehicle, on the already compiled terms function."""
+        estimate = result.estimate
+        heading = np.asarray(estimate.heading, dtype=np.float32)
+        turned_heading = np.mod(heading.astype(np.float64) + 2 * np.pi, 2 * np.pi) - np.pi
+        turned_states = estimate._replace(heading=turned_heading.astype(np.float32))
+        turned_terms = self._per_vehicle_terms(turned_states, observations)
+        lower = np.array(
+            [self._total(b) < self._total(a) for a, b in zip(terms, turned_terms, strict=True)]
+        )
+        if not lower.any():
+            return result, terms, [False] * len(terms)
+        new_heading = np.where(lower, turned_states.heading, heading).astype(np.float32)
+        energy = np.asarray(result.energy).copy()
+        for i in np.flatnonzero(lower):
+            energy[i] = self._total(turned_terms[i])
+        result = result._replace(estimate=estimate._replace(heading=new_heading), energy=energy)
+        terms = [b if flag else a for a, b, flag in zip(terms, turned_terms, lower, strict=True)]
+        return result, terms, [bool(flag) for flag in lower]
 
     def _per_vehicle_terms(self, states: VehicleState, observations) -> list[dict[str, float]]:
         """Unweighted energy terms of each vehicle's estimate, in one call padded to the
