@@ -23,14 +23,7 @@ KEYS = (
 
 
 def test_eval_cnn_writes_the_validation_figures(tmp_path, capsys):
-    weights = tmp_path / "w"
-    save_weights(
-        weights,
-        init_variables(TINY, jax.random.key(0), SIZE),
-        TINY,
-        SIZE,
-        {"type_names": list(TYPE_NAMES), "cnn_config": {"val_template_seed": 1}},
-    )
+    weights = _tiny_weights(tmp_path)
     out = tmp_path / "figures.json"
     assert (
         main(["eval-cnn", "--weights", str(weights), "--json", str(out), "--n-val", "3", "--quiet"])

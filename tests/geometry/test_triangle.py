@@ -43,9 +43,11 @@ def test_mesh_distance_equals_trimesh_on_random_meshes(seed):
     assert np.allclose(_distance(points, mesh.vertices[mesh.faces]), expected, atol=1e-9)
 
 
-@settings(max_examples=30)
-@given(seeds, st.sampled_from(["random", "sliver", "segment", "point"]))
-def test_triangle_distance_equals_ericson_reference_in_every_region(seed, kind):
+TRIANGLE_KINDS = st.sampled_from(["random", "sliver", "segment", "point"])
+
+
+def _triangle_case(seed, kind):
+    """A random triangle of the given kind, 50 points around it and their Ericson distances."""
     rng = np.random.default_rng(seed)
     a, b, c = rng.normal(0, 1, (3, 3))
     if kind == "sliver":
@@ -56,25 +58,24 @@ def test_triangle_distance_equals_ericson_reference_in_every_region(seed, kind):
         b = c = a
     points = rng.normal(0, 2, (50, 3))
     expected = [np.linalg.norm(p - reference.closest_point_on_triangle(p, a, b, c)) for p in points]
-    assert np.allclose(_distance(points, np.array([[a, b, c]])), expected, atol=1e-7)
+    return np.array([[a, b, c]]), points, np.array(expected)
 
 
 @settings(max_examples=30)
-@given(seeds, st.sampled_from(["random", "sliver", "segment", "point"]))
+@given(seeds, TRIANGLE_KINDS)
+def test_triangle_distance_equals_ericson_reference_in_every_region(seed, kind):
+    """The pair loop's local-frame form (through the mesh distance's scan)."""
+    triangle, points, expected = _triangle_case(seed, kind)
+    assert np.allclose(_distance(points, triangle), expected, atol=1e-7)
+
+
+@settings(max_examples=30)
+@given(seeds, TRIANGLE_KINDS)
 def test_3d_form_equals_ericson_reference_in_every_region(seed, kind):
     """The form the gradient is taken of (:func:`point_triangle_distance_sq`), on its own."""
-    rng = np.random.default_rng(seed)
-    a, b, c = rng.normal(0, 1, (3, 3))
-    if kind == "sliver":
-        c = a + 0.5 * (b - a) + 1e-9 * rng.normal(size=3)
-    elif kind == "segment":
-        c = a + rng.uniform(-1, 2) * (b - a)
-    elif kind == "point":
-        b = c = a
-    points = rng.normal(0, 2, (50, 3))
-    expected = [np.linalg.norm(p - reference.closest_point_on_triangle(p, a, b, c)) for p in points]
+    triangle, points, expected = _triangle_case(seed, kind)
     with jax.enable_x64(True):
-        tri = triangle_constants(jnp.asarray([[a, b, c]]))
+        tri = triangle_constants(jnp.asarray(triangle))
         got = np.sqrt(np.asarray(point_triangle_distance_sq(jnp.asarray(points)[:, None], tri)))
     assert np.allclose(got[:, 0], expected, atol=1e-7)
 
