@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from tests.test_demo import demo_root  # noqa: F401  (session fixture)
-from vehrecon_jax.config import load_config
+from vehrecon_jax.config import Config, load_config
 from vehrecon_jax.data.kitti import KittiDataset
+from vehrecon_jax.errors import InputError
 from vehrecon_jax.pipeline import Reconstructor, energy_config_for, vehicle_dimensions
 from vehrecon_jax.shape import load_shape_model
 from vehrecon_jax.state import VehicleState
@@ -111,3 +112,13 @@ def test_position_prior_grid_only_loses_ground_seen_under_vehicles(frame_result,
     grid = result.layout.free_space
     np.testing.assert_array_equal(grid.n_object, plain.n_object)
     assert np.all(grid.n_ground <= plain.n_ground) and grid.n_ground.sum() < plain.n_ground.sum()
+
+
+def test_cnn_for_other_types_than_the_shape_model_is_rejected():
+    """type_probs are read by index, so the CNN's type list must be the shape model's."""
+
+    class OtherTypesCNN:
+        type_names = ("compact", "sedan", "SUV", "estate", "truck", "van")  # the CAD ASM's
+
+    with pytest.raises(InputError, match="CNN types"):
+        Reconstructor(Config(), cnn=OtherTypesCNN())

@@ -242,6 +242,15 @@ class Reconstructor:
         self.config = config
         self.model = model
         self.cnn = cnn
+        cnn_types = tuple(getattr(cnn, "type_names", ()) or ())
+        if cnn_types and model.type_names and cnn_types != tuple(model.type_names):
+            # type_probs are read by index: a CNN trained for another shape model's types
+            # would silently weight the wrong type modes
+            raise InputError(
+                config.cnn.weights or "CNN weights",
+                f"CNN types {cnn_types} differ from the shape model's {tuple(model.type_names)}"
+                " ([shape].asm_path); use weights trained for this shape model",
+            )
         self.clear_under_vehicles = clear_under_vehicles
         self.front_back_check = front_back_check
         self.energy_config = energy_config_for(config.energy, has_cnn=cnn is not None)
