@@ -35,3 +35,32 @@ def test_demo_frames_load_with_the_kitti_reader(demo_root):
         labels = frame.load_labels()
         assert 1 <= len(labels) <= 3
         assert frame.load_calib().rig.baseline == pytest.approx(0.5327, abs=1e-4)
+
+
+def test_vehicle_table_has_a_row_per_matched_vehicle():
+    from vehrecon_jax.demo import vehicle_table
+
+    vehicles = [
+        {
+            "frame": "000000",
+            "ref_row": 1,
+            "ref_type": "sedan",
+            "pred_type": "compact",
+            "distance_m": 12.34,
+            "position_error_m": 0.234,
+            "heading_error_deg": 3.21,
+        },
+        {
+            "frame": "000001",
+            "ref_row": 0,
+            "ref_type": None,
+            "pred_type": None,
+            "distance_m": 20.0,
+            "position_error_m": 1.0,
+            "heading_error_deg": 179.0,
+        },
+    ]
+    table = vehicle_table(vehicles, {"000000": 2.5})
+    rows = [line for line in table.splitlines() if line.startswith("| 00")]
+    assert rows[0] == "| 000000 | 1 | sedan | compact | 12.3 | 0.23 | 3.2 | 2.5 |"
+    assert rows[1] == "| 000001 | 0 | - | - | 20.0 | 1.00 | 179.0 | nan |"

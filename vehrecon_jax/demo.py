@@ -113,13 +113,38 @@ def run_demo(out: str | Path, frames: int = 3, seed: int = 0, config=None) -> di
     reconstructor = reconstructor_for(config)
     prediction = out / "reconstruction"
     dataset = KittiDataset(root)
+    seconds_per_vehicle = {}
     for frame in dataset.frames():
         summary = process_frame(reconstructor, frame, config, prediction, pictures=True)
         log.info(
             "frame %s: %d vehicles in %.1f s", frame.id, summary["vehicles"], summary["seconds"]
         )
-    metrics = evaluate_folder(prediction, root, velodyne=True, pose_types=("car", "van", "truck"))
+        seconds_per_vehicle[frame.id] = summary["seconds"] / max(summary["vehicles"], 1)
+    metrics = evaluate_folder(
+        prediction, root, velodyne=True, pose_types=("car", "van", "truck"), per_vehicle=True
+    )
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2, default=float) + "\n")
+    print(vehicle_table(metrics["vehicles"], seconds_per_vehicle))
     print(markdown_report(metrics))
     print(f"\nscenes: {root}\nreconstruction: {prediction}\npictures: {prediction / 'pictures'}")
     return metrics
+
+
+def vehicle_table(vehicles: list[dict], seconds_per_vehicle: dict[str, float]) -> str:
+    """Markdown table, one row per matched vehicle: types, errors against the scene's ground
+    truth, distance, and the frame's reconstruction time divided by its vehicles."""
+    lines = [
+        "### Per vehicle (matched to the ground truth by 2D box IoU)",
+        "",
+        "| frame | vehicle | type (true) | type (fitted) | distance [m] | position error [m]"
+        " | heading error [°] | s per vehicle |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for v in vehicles:
+        seconds = seconds_per_vehicle.get(v["frame"], float("nan"))
+        lines.append(
+            f"| {v['frame']} | {v['ref_row']} | {v['ref_type'] or '-'} | {v['pred_type'] or '-'}"
+            f" | {v['distance_m']:.1f} | {v['position_error_m']:.2f}"
+            f" | {v['heading_error_deg']:.1f} | {seconds:.1f} |"
+        )
+    return "\n".join(lines) + "\n"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -39,4 +40,27 @@ def test_per_vehicle_records_hold_each_matched_pair():
     assert all(r["velodyne_rmse_m"] is None for r in records)  # no Velodyne, no meshes
     assert all(r["easy"] is False for r in records if r["ref_row"] == 1)  # 35 px tall: moderate
     assert results["moderate"]["n"] == sum(r["moderate"] for r in records) == 2
+    assert all(r["pred_type"] is None and r["ref_type"] is None for r in records)  # no extras
     assert "vehicles" not in evaluate_pairs(pairs)
+
+
+def test_per_vehicle_records_carry_the_fitted_and_true_types():
+    references = [_car(0.0, 10.0, 0.0, (500, 150, 700, 250))]
+    predictions = [_car(0.3, 10.4, 0.1, (502, 150, 700, 250), 0.8)]
+    pair = FramePair(
+        "000007",
+        predictions,
+        references,
+        None,
+        None,
+        None,
+        prediction_extras={0: {"type_distribution": {"sedan": 0.3, "SUV": 0.7}}},
+        reference_extras={0: {"type": "sedan"}},
+    )
+    (record,) = evaluate_pairs([pair], pose_types=("car",), per_vehicle=True)["vehicles"]
+    assert (record["pred_type"], record["ref_type"]) == ("SUV", "sedan")
+    uniform = dataclasses.replace(
+        pair, prediction_extras={0: {"type_distribution": {"sedan": 0.5, "SUV": 0.5}}}
+    )
+    (record,) = evaluate_pairs([uniform], pose_types=("car",), per_vehicle=True)["vehicles"]
+    assert record["pred_type"] is None  # a tie names no type

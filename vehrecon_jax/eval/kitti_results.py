@@ -197,6 +197,7 @@ class _MatchedVehicles:
     velodyne_rmse: list = dataclasses.field(default_factory=list)
     type_rank: list = dataclasses.field(default_factory=list)  # None where not available
     keypoint_rms: list = dataclasses.field(default_factory=list)  # NaN where not available
+    types: list = dataclasses.field(default_factory=list)  # (predicted top type, reference type)
     rows: list = dataclasses.field(default_factory=list)  # (frame id, pred row, ref row)
 
 
@@ -214,6 +215,18 @@ def _type_rank(pred_extra: dict | None, ref_extra: dict | None, where: Path | No
         return None  # a reference type the model does not know: left out of type_n
     scores = np.array([[float(v) for v in distribution.values()]])
     return int(reference_rank(scores, [names.index(str(reference).lower())])[0])
+
+
+def _top_type(pred_extra: dict | None) -> str | None:
+    """The most probable type of a prediction's ``type_distribution``; None without one or when
+    the maximum is shared (a uniform distribution, as without CNN, names no type)."""
+    distribution = (pred_extra or {}).get("type_distribution")
+    if not isinstance(distribution, dict) or not distribution:
+        return None
+    scores = {name: float(value) for name, value in distribution.items()}
+    best = max(scores.values())
+    winners = [name for name, value in scores.items() if value == best]
+    return str(winners[0]) if len(winners) == 1 else None
 
 
 def _keypoint_rms(pred_extra: dict | None, ref_extra: dict | None, where: Path | None) -> float:
@@ -302,6 +315,7 @@ def evaluate_pairs(
             where = pair.prediction_extras_path
             matched.type_rank.append(_type_rank(pred_extra, ref_extra, where))
             matched.keypoint_rms.append(_keypoint_rms(pred_extra, ref_extra, where))
+            matched.types.append((_top_type(pred_extra), (ref_extra or {}).get("type")))
     frames_detections = [FrameObjects.from_labels(pair.predictions) for pair in pairs]
     frames_references = [FrameObjects.from_labels(pair.references) for pair in pairs]
     results: dict = {}
@@ -354,6 +368,8 @@ def evaluate_pairs(
                 "position_error_m": float(matched.position[i]),
                 "heading_error_deg": float(matched.heading_deg[i]),
                 "velodyne_rmse_m": matched.velodyne_rmse[i],
+                "pred_type": matched.types[i][0],
+                "ref_type": matched.types[i][1],
                 **{d: bool(matched.in_level[d][i]) for d in DIFFICULTIES},
             }
             for i, (frame_id, pred_row, ref_row) in enumerate(matched.rows)
