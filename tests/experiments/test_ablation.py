@@ -4,27 +4,22 @@ end-to-end run is in experiments/README.md: it reconstructs every variant, too s
 from __future__ import annotations
 
 import csv
-import importlib.util
 import io
 import json
 from pathlib import Path
 
 import pytest
 
+from tests.experiments.scripts import EXPERIMENTS, load_script
 from vehrecon_jax.config import load_config
 from vehrecon_jax.data.kitti import Label
 from vehrecon_jax.eval.kitti_results import FramePair, evaluate_pairs
 from vehrecon_jax.eval.tables import POSE_COLUMNS
 
-SCRIPT = Path(__file__).resolve().parents[2] / "experiments" / "ablation.py"
-
 
 @pytest.fixture(scope="module")
 def ablation():
-    spec = importlib.util.spec_from_file_location("ablation", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("ablation")
 
 
 def _car(x, z, heading, box, score=None):
@@ -75,7 +70,7 @@ def test_variants_table_reads_the_active_terms_back(ablation, tmp_path):
     (run / "json" / "000000.json").write_text(json.dumps(document))
     provenance = {"full": ablation.run_provenance(run)}
     assert provenance["full"]["frames"] == 1 and provenance["full"]["vehicles"] == 2
-    configs = {"full": load_config(SCRIPT.parent / "configs" / "full.toml")}
+    configs = {"full": load_config(EXPERIMENTS / "configs" / "full.toml")}
     markdown, _, rows = ablation.variants_table(provenance, configs)
     named, active = rows[0][1], rows[0][2]
     assert "keypoint" in named and "orientation" in named
@@ -102,7 +97,7 @@ def test_type_scores_and_figures(ablation, results, tmp_path):
 
 def _committed_configs(overrides=None):
     return {
-        v: load_config(SCRIPT.parent / "configs" / f"{v}.toml", overrides or {})
+        v: load_config(EXPERIMENTS / "configs" / f"{v}.toml", overrides or {})
         for v in ("base", "base_s", "base_s_p_o", "base_k_w", "full", "full_refine")
     }
 
@@ -134,7 +129,7 @@ def test_with_cnn_weights_every_variant_is_its_own_run(ablation):
 def test_any_other_difference_keeps_variants_apart(ablation):
     configs = _committed_configs()
     configs["base_k_w"] = load_config(
-        SCRIPT.parent / "configs" / "base_k_w.toml", {"energy": {"w_3d": 0.5}}
+        EXPERIMENTS / "configs" / "base_k_w.toml", {"energy": {"w_3d": 0.5}}
     )
     assert ablation.identical_variants(configs)["base_k_w"] is None
     key = ablation.effective_config(configs["full"])

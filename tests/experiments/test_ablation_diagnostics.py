@@ -2,22 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
+from tests.experiments.scripts import load_script
 from vehrecon_jax.data.kitti import Label
-
-SCRIPT = Path(__file__).resolve().parents[2] / "experiments" / "ablation_diagnostics.py"
 
 
 @pytest.fixture(scope="module")
 def diagnostics():
-    spec = importlib.util.spec_from_file_location("ablation_diagnostics", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("ablation_diagnostics")
 
 
 def _car(x, z, hwl=(1.5, 1.8, 4.2)):
