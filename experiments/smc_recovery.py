@@ -27,11 +27,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.inference import synthetic_scene  # noqa: E402
 from vehrecon_jax.config import EnergyConfig, SMCConfig  # noqa: E402
 from vehrecon_jax.energy.total import energy_terms, make_energy_fn  # noqa: E402
-from vehrecon_jax.inference.batching import (  # noqa: E402
-    OBSERVATION_PAD_VALUES,
-    OBSERVATION_VARIABLE_AXES,
-    infer_vehicles,
-)
 from vehrecon_jax.inference.smc import wrap_heading  # noqa: E402
 from vehrecon_jax.shape.asset import load_shape_model  # noqa: E402
 
@@ -67,14 +62,8 @@ def main() -> int:
         terms = tuple(t for t in args.terms.split(",") if t)
         energy_fn = make_energy_fn(model, EnergyConfig(variant=variant, terms=terms))
         started = time.perf_counter()
-        result = infer_vehicles(
-            jax.random.key(args.key),
-            initials,
-            [s.observation for s in scenes],
-            energy_fn,
-            smc,
-            OBSERVATION_VARIABLE_AXES,
-            pad_values=OBSERVATION_PAD_VALUES,
+        result = synthetic_scene.infer_scenes(
+            jax.random.key(args.key), initials, scenes, energy_fn, smc
         )
         jax.block_until_ready(result)
         seconds = time.perf_counter() - started

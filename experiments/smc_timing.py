@@ -28,7 +28,6 @@ from tests.inference import synthetic_scene  # noqa: E402
 from vehrecon_jax.config import EnergyConfig, SMCConfig  # noqa: E402
 from vehrecon_jax.energy.total import make_energy_fn  # noqa: E402
 from vehrecon_jax.inference.estimate import infer_vehicle  # noqa: E402
-from vehrecon_jax.inference.initialisation import initial_particle  # noqa: E402
 from vehrecon_jax.inference.smc import energy_evaluations  # noqa: E402
 from vehrecon_jax.shape.asset import load_shape_model  # noqa: E402
 
@@ -46,14 +45,7 @@ def main() -> int:
     model = load_shape_model()
     scene = synthetic_scene.make_scene(model, 0, n_points=args.points, wireframes=True)
     obs = scene.observation
-    initial = initial_particle(
-        np.asarray(obs.points),
-        np.asarray(obs.viewpoint_probs),
-        np.asarray(obs.type_probs),
-        np.asarray(model.type_modes),
-        mask=np.asarray(obs.point_mask),
-        ground=synthetic_scene.FRAME,
-    )
+    initial = synthetic_scene.scene_initial_particle(model, scene)
     config = SMCConfig()
     run = jax.jit(infer_vehicle, static_argnames=("energy_fn", "config"))
     rows = []

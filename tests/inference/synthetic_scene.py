@@ -327,26 +327,51 @@ def _ray_meets_box(model: ShapeModel, state: VehicleState, xy_g: np.ndarray) -> 
     return (enter <= leave) & (leave >= 0) & (enter <= 1)
 
 
+def scene_initial_particle(model: ShapeModel, scene) -> VehicleState:
+    """The paper's initial particle s_0^1 of one scene (its points, viewpoint and type)."""
+    from vehrecon_jax.inference.initialisation import initial_particle
+
+    obs = scene.observation
+    return initial_particle(
+        np.asarray(obs.points),
+        np.asarray(obs.viewpoint_probs),
+        np.asarray(obs.type_probs),
+        np.asarray(model.type_modes),
+        mask=np.asarray(obs.point_mask),
+        ground=FRAME,
+    )
+
+
 def alternating_initial_particles(model: ShapeModel, scenes) -> list[VehicleState]:
     """The paper's initial particle of each scene, every second one turned by 180 degrees (so
     that recovery from a front/back-flipped initialisation is exercised too)."""
     import jax.numpy as jnp
 
-    from vehrecon_jax.inference.initialisation import initial_particle
     from vehrecon_jax.inference.smc import wrap_heading
 
     initials = []
     for i, scene in enumerate(scenes):
-        obs = scene.observation
-        particle = initial_particle(
-            np.asarray(obs.points),
-            np.asarray(obs.viewpoint_probs),
-            np.asarray(obs.type_probs),
-            np.asarray(model.type_modes),
-            mask=np.asarray(obs.point_mask),
-            ground=FRAME,
-        )
+        particle = scene_initial_particle(model, scene)
         if i % 2:
             particle = particle._replace(heading=wrap_heading(particle.heading + jnp.pi))
         initials.append(particle)
     return initials
+
+
+def infer_scenes(key, initials, scenes, energy_fn, smc):
+    """All scenes' vehicles in one bucketed ``infer_vehicles`` call, as the pipeline runs them."""
+    from vehrecon_jax.inference.batching import (
+        OBSERVATION_PAD_VALUES,
+        OBSERVATION_VARIABLE_AXES,
+        infer_vehicles,
+    )
+
+    return infer_vehicles(
+        key,
+        initials,
+        [s.observation for s in scenes],
+        energy_fn,
+        smc,
+        OBSERVATION_VARIABLE_AXES,
+        pad_values=OBSERVATION_PAD_VALUES,
+    )

@@ -61,11 +61,6 @@ import pytest
 from tests.inference import synthetic_scene
 from vehrecon_jax.config import EnergyConfig, SMCConfig
 from vehrecon_jax.energy import total as energy_total
-from vehrecon_jax.inference.batching import (
-    OBSERVATION_PAD_VALUES,
-    OBSERVATION_VARIABLE_AXES,
-    infer_vehicles,
-)
 from vehrecon_jax.inference.smc import wrap_heading
 from vehrecon_jax.shape import asset as shape_asset
 
@@ -95,15 +90,7 @@ def errors(result, scenes):
 def run(problem, energy_config, smc=SMC):
     model, scenes, initials = problem
     energy_fn = energy_total.make_energy_fn(model, energy_config)
-    result = infer_vehicles(
-        jax.random.key(0),
-        initials,
-        [s.observation for s in scenes],
-        energy_fn,
-        smc,
-        OBSERVATION_VARIABLE_AXES,
-        pad_values=OBSERVATION_PAD_VALUES,
-    )
+    result = synthetic_scene.infer_scenes(jax.random.key(0), initials, scenes, energy_fn, smc)
     return result, energy_fn
 
 

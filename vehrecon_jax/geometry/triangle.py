@@ -48,6 +48,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from vehrecon_jax.geometry.select_minmax import clip_finite, smaller
 
@@ -272,20 +273,20 @@ def pack_distance_and_index(distance_sq, index, bits: int):
 FACES_PER_STEP = 4
 
 
-def _face_blocks(frames: TriangleFrames, indices: jnp.ndarray):
-    """Frames and face indices as (F / FACES_PER_STEP, FACES_PER_STEP, ...) blocks.
+def _face_blocks(frames: TriangleFrames):
+    """Frames and their face indices as (F / FACES_PER_STEP, FACES_PER_STEP, ...) blocks.
 
     The last block is filled up with copies of face 0, which cannot change a minimum (and, for
     :func:`nearest_faces`, carry index 0, a face at exactly the minimum distance if chosen).
     """
-    n_faces = indices.shape[0]
+    n_faces = frames.rows.shape[0]
     n_blocks = -(-n_faces // FACES_PER_STEP)
-    fill = jnp.zeros(n_blocks * FACES_PER_STEP - n_faces, jnp.int32)
-    order = jnp.concatenate([jnp.arange(n_faces, dtype=jnp.int32), fill])
-    return jax.tree_util.tree_map(
-        lambda x: x[order].reshape((n_blocks, FACES_PER_STEP) + x.shape[1:]),
-        (frames, indices),
+    order = np.zeros(n_blocks * FACES_PER_STEP, np.int32)  # static: no gather of an arange
+    order[:n_faces] = np.arange(n_faces)
+    blocks = jax.tree_util.tree_map(
+        lambda x: x[order].reshape((n_blocks, FACES_PER_STEP) + x.shape[1:]), frames
     )
+    return blocks, jnp.asarray(order.reshape(n_blocks, FACES_PER_STEP))
 
 
 def _block_faces(block):
@@ -318,7 +319,7 @@ def nearest_faces(points: jnp.ndarray, frames: TriangleFrames) -> jnp.ndarray:
 
     int_type = jnp.int64 if points.dtype == jnp.float64 else jnp.int32
     init = jnp.full(points.shape[:1], jnp.iinfo(int_type).max, int_type)
-    blocks = _face_blocks(frames, jnp.arange(n_faces, dtype=jnp.int32))
+    blocks = _face_blocks(frames)
     best, _ = jax.lax.scan(visit, init, blocks)
     return (best & ((1 << bits) - 1)).astype(jnp.int32)
 
@@ -333,7 +334,7 @@ def _min_distance_sq(points: jnp.ndarray, frames: TriangleFrames) -> jnp.ndarray
         return best, None
 
     init = jnp.full(points.shape[:1], jnp.inf, points.dtype)
-    blocks = _face_blocks(frames, jnp.arange(frames.rows.shape[0], dtype=jnp.int32))
+    blocks = _face_blocks(frames)
     best, _ = jax.lax.scan(visit, init, blocks)
     return best
 
