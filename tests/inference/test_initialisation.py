@@ -49,8 +49,12 @@ def test_minimum_area_rectangle_contains_all_points_and_matches_opencv(seed, n):
     (_, _), (w, h), _ = cv2.minAreaRect(points.astype(np.float32))
     area = rect.size[0] * rect.size[1]
     # OpenCV works in float32; ours is float64 and never larger than OpenCV's (up to rounding).
-    assert area <= w * h * (1 + 1e-4) + 1e-6
-    assert area >= w * h * (1 - 1e-3) - 1e-5
+    # Rounding the inputs to float32 moves each side by up to |x| eps32, so the area by up to
+    # (w + h) |x| eps32 per side: the absolute slack (a thin rectangle far from the origin was
+    # found by hypothesis in CI: w = 2.8e-4 at |x| = 20).
+    rounding = 2.0 * (w + h) * np.abs(points).max() * np.finfo(np.float32).eps
+    assert area <= w * h * (1 + 1e-4) + 1e-6 + rounding
+    assert area >= w * h * (1 - 1e-3) - 1e-5 - rounding
 
 
 def test_minimum_area_rectangle_recovers_a_rotated_box():
