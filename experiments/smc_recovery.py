@@ -43,7 +43,20 @@ def main() -> int:
     parser.add_argument(
         "--per-term", action="store_true", help="also each term's value at the estimate and at s*"
     )
+    parser.add_argument(
+        "--smc",
+        default="",
+        help="SMCConfig overrides, e.g. n_particles=100,n_iterations=20,shrink=0.8",
+    )
     args = parser.parse_args()
+    overrides = {}
+    for item in filter(None, args.smc.split(",")):
+        name, _, value = item.partition("=")
+        field = SMCConfig.__dataclass_fields__.get(name)
+        if field is None:
+            parser.error(f"--smc: SMCConfig has no field {name!r}")
+        default = field.default
+        overrides[name] = type(default)(value) if not isinstance(default, bool) else value == "true"
 
     model = load_shape_model()
     scenes = [
@@ -57,6 +70,7 @@ def main() -> int:
         vehicle_batch_size=5,
         refine=args.refine,
         seed_separation=args.seed_separation,
+        **overrides,
     )
     for variant in args.variants.split(","):
         terms = tuple(t for t in args.terms.split(",") if t)
@@ -75,6 +89,7 @@ def main() -> int:
             "terms": list(terms),
             "wireframes": args.wireframes,
             "refine": args.refine,
+            "smc": overrides,
             "seconds_incl_compile": round(seconds, 1),
             "t_error_m": np.round(t_error.astype(float), 3).tolist(),
             "heading_error_deg": np.round(h_error.astype(float), 1).tolist(),

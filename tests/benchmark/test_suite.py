@@ -11,7 +11,7 @@ import math
 
 import pytest
 
-from vehrecon_jax.benchmark.report import BEGIN, END, PLOTS, render_section, write_plots
+from vehrecon_jax.benchmark.report import BEGIN, END, PLOTS, _num, render_section, write_plots
 from vehrecon_jax.benchmark.suite import TARGETS, BenchSettings, as_json_ready, run_benchmark
 from vehrecon_jax.energy import total
 
@@ -49,6 +49,21 @@ def test_variants_have_throughput_compile_time_and_seconds_per_vehicle(results):
         assert entry["terms"] == list(total.VARIANT_TERMS[name])
         assert entry["energy_evaluations"] == 8 * 2  # n_p (n_it + 1) of the tiny sampler
         assert math.isfinite(entry["final_energy"])
+
+
+def test_long_schedule_is_timed_for_its_variants_only(results):
+    settings = results["settings"]["long_schedule"]
+    for name, entry in results["variants"].items():
+        if name != "base":  # the tiny settings' long_schedule_variants
+            assert "long_schedule" not in entry, name
+            continue
+        long = entry["long_schedule"]
+        assert (long["n_particles"], long["n_iterations"]) == (4, 2)
+        assert (settings["n_particles"], settings["n_iterations"]) == (4, 2)
+        assert long["energy_evaluations"] == 4 * 3
+        assert _positive_finite(long["seconds_per_vehicle"])
+        assert long["smc_particles_per_s"] == pytest.approx(12 / long["seconds_per_vehicle"])
+        assert math.isfinite(long["final_energy"])
 
 
 def test_baselines_are_present_finite_and_agree_with_the_terms(results):
@@ -115,6 +130,9 @@ def test_markdown_and_plots_are_generated_from_the_results(results, tmp_path):
     assert results["command"] in section
     for name in results["terms"]:
         assert f"| {name} |" in section
+    long = results["variants"]["base"]["long_schedule"]
+    assert "long schedule" in section and "n_p = 4, n_it = 2" in section
+    assert f"| base | {_num(long['seconds_per_vehicle'], 2)} |" in section
     written = write_plots(results, tmp_path)
     assert sorted(p.name for p in written) == sorted(PLOTS.values())
     assert all(p.stat().st_size > 1000 for p in written)

@@ -4,6 +4,7 @@ variant (paper, "Test setup": Base, Base+S, Base+S+P+O, Base+K+W, Full; plus Ful
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -40,3 +41,17 @@ def test_configs_change_only_the_variant_and_refinement(variant):
     assert config.smc.n_particles == 200
     assert config.smc.n_iterations == 10
     assert config.smc.n_seeds == 10
+
+
+def test_long_schedule_file_is_the_package_constant_and_keeps_the_budget():
+    """experiments/configs/schedules/long.toml changes the sampler schedule only, to
+    ``LONG_SCHEDULE``, and spends no more energy evaluations than the paper's settings."""
+    from vehrecon_jax.config import LONG_SCHEDULE, SMCConfig
+    from vehrecon_jax.inference.smc import energy_evaluations
+
+    config = load_config(CONFIGS / "schedules" / "long.toml")
+    default = Config()
+    assert dataclasses.replace(config, smc=default.smc) == default
+    assert config.smc == dataclasses.replace(default.smc, **LONG_SCHEDULE)
+    assert energy_evaluations(config.smc) <= energy_evaluations(SMCConfig())
+    assert config.smc.n_iterations > SMCConfig().n_iterations

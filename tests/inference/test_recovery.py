@@ -45,8 +45,19 @@ Measured (seeds 0-9, key 0; on the template-learned default shape model):
 - Base (E_3D + mean-shape prior; its inputs are unchanged): t error 0.40 0.15 0.33 0.29 0.50
   0.17 0.35 0.36 0.57 0.16 m (9/10 within 0.5 m); its heading is ambiguous front/back (no
   appearance terms), as expected.
-The assertions below hold these figures with a small margin (the refined run: the issue's
-criterion).
+- Full with the long schedule (``config.LONG_SCHEDULE``: n_p = 100, n_it = 20, so 2,100
+  evaluations instead of the paper's 2,200, no refinement): t error 0.11 0.03 0.06 0.07 0.12
+  0.05 0.03 0.05 0.13 0.05 m (10/10 within 0.25 m), theta error 0.2 0.0 0.2 0.2 2.8 0.2 0.8 0.1
+  1.2 0.2 deg (10/10 within 5 deg). With keys 1 and 2 as well (``experiments/smc_recovery.py
+  --key K --smc n_particles=100,n_iterations=20``): 10/10 and 10/10 for every key (largest
+  error 0.22 m), where the paper's schedule gets 6, 8 and 4 of 10 within 0.25 m. Narrower final
+  intervals (+-0.06 m and +-7 deg after 19 shrinks by 0.85, against +-0.35 m and +-42 deg after
+  9) reach the keypoint wells that the paper's last populations straddle. Base with it is not
+  uniformly better: 8/10 within 0.5 m with key 0 (one car 1.42 m off: without appearance terms
+  its heading is front/back ambiguous, and the faster narrowing commits to one side earlier),
+  10/10 with keys 1 and 2 (paper's schedule 9, 8, 8); so the Base test keeps the paper's schedule.
+The assertions below hold these figures with a small margin (the refined run and the long
+schedule: the issue's criterion).
 """
 
 from __future__ import annotations
@@ -59,7 +70,7 @@ import numpy as np
 import pytest
 
 from tests.inference import synthetic_scene
-from vehrecon_jax.config import EnergyConfig, SMCConfig
+from vehrecon_jax.config import LONG_SCHEDULE, EnergyConfig, SMCConfig
 from vehrecon_jax.energy import total as energy_total
 from vehrecon_jax.inference.smc import wrap_heading
 from vehrecon_jax.shape import asset as shape_asset
@@ -136,6 +147,20 @@ def test_full_variant_with_refinement_meets_the_issue_criterion(problem):
     assert np.sum((t_error < 0.25) & (h_error < 5.0)) >= 9, (t_error, h_error)
     assert t_error.max() < 0.3 and h_error.max() < 5.0, (t_error, h_error)
     assert np.all(np.asarray(result.energy) <= np.asarray(result.sampled_energy) + 1e-6)
+    assert np.all(np.asarray(result.energy) <= truth_energies(energy_fn, scenes) + 0.6)
+
+
+def test_full_variant_with_the_long_schedule_meets_the_issue_criterion(problem):
+    """The paper's sampler with its evaluation budget spent on 20 iterations of 100 particles
+    (``LONG_SCHEDULE``, 2,100 evaluations instead of 2,200), no refinement: 9/10 within 0.25 m
+    and 5 deg (measured 10/10, the largest errors 0.13 m and 2.8 deg)."""
+    _, scenes, _ = problem
+    smc = dataclasses.replace(SMC, **LONG_SCHEDULE)
+    result, energy_fn = run(problem, EnergyConfig(terms=FULL_TERMS), smc)
+    t_error, h_error = errors(result, scenes)
+    assert np.sum((t_error < 0.25) & (h_error < 5.0)) >= 9, (t_error, h_error)
+    assert t_error.max() < 0.3 and h_error.max() < 5.0, (t_error, h_error)
+    assert np.all(h_error[1::2] < 5.0), h_error  # the opposite initial guesses
     assert np.all(np.asarray(result.energy) <= truth_energies(energy_fn, scenes) + 0.6)
 
 

@@ -152,6 +152,28 @@ def render_section(results: dict, plots_dir: str | None = None) -> str:
             f"{_num(entry.get('smc_particles_per_s'))} | {_num(entry.get('smc_compile_s'), 1)} |"
         )
     lines.append("")
+    long_rows = [
+        (name, entry["long_schedule"])
+        for name, entry in variants.items()
+        if "long_schedule" in entry
+    ]
+    if long_rows:
+        first = long_rows[0][1]
+        lines += [
+            "The same budget spent on the long schedule (`config.LONG_SCHEDULE`, beyond the "
+            f"paper: n_p = {first['n_particles']}, n_it = {first['n_iterations']}, "
+            f"{first['energy_evaluations']} energy evaluations; the sampler issue's recovery "
+            "criterion holds for Full with it, `tests/inference/test_recovery.py`):",
+            "",
+            "| variant | SMC s per vehicle | SMC evaluations/s | SMC first-call extra s |",
+            "|---|---|---|---|",
+        ]
+        for name, entry in long_rows:
+            lines.append(
+                f"| {name} | {_num(entry['seconds_per_vehicle'], 2)} | "
+                f"{_num(entry['smc_particles_per_s'])} | {_num(entry['smc_compile_s'], 1)} |"
+            )
+        lines.append("")
 
     lines += [
         "### Peers of the 3D term (same observation, same particles)",

@@ -41,7 +41,7 @@ from vehrecon_jax.benchmark.timing import (
     time_jitted,
 )
 from vehrecon_jax.benchmark.workload import build_workload, particles, with_faces
-from vehrecon_jax.config import EnergyConfig, SMCConfig
+from vehrecon_jax.config import LONG_SCHEDULE, EnergyConfig, SMCConfig
 from vehrecon_jax.energy import total
 from vehrecon_jax.energy.point_to_mesh import point_to_mesh_huber
 from vehrecon_jax.geometry.ground import camera_to_vehicle
@@ -58,6 +58,12 @@ TARGETS = (
     ("3d_vs_numpy_reference", "3D term vs the NumPy float64 reference", 50.0, "min"),
     ("full_particles_per_s", "Full energy, particles/s", 1500.0, "min"),
     ("smc_full_seconds_per_vehicle", "SMC Full, seconds per vehicle", 1.5, "max"),
+    (
+        "smc_full_long_schedule_seconds_per_vehicle",
+        "SMC Full, long schedule (n_p = 100, n_it = 20), seconds per vehicle",
+        1.0,
+        "max",
+    ),
 )
 
 
@@ -75,6 +81,9 @@ class BenchSettings:
     smc: SMCConfig = SMCConfig()
     smc_repeats: int = 3
     smc_budget_s: float = 30.0  # per variant: fewer timed sampler runs when they are slow
+    # The same budget spent on a longer schedule (config.LONG_SCHEDULE), for these variants.
+    long_schedule: SMCConfig = dataclasses.replace(SMCConfig(), **LONG_SCHEDULE)
+    long_schedule_variants: tuple[str, ...] = ("base", "full")
     points_sweep: tuple[int, ...] = (250, 500, 1000, 2000, 4000, 8000)
     faces_sweep: tuple[int, ...] = (59, 118, 236, 472, 944)
     position_window_sweep: tuple[int, ...] = (12, 24, 48)
@@ -123,6 +132,14 @@ class BenchSettings:
                 vehicle_buckets=(1, 2),
             ),
             smc_repeats=1,
+            long_schedule=SMCConfig(
+                n_particles=4,
+                n_iterations=2,
+                n_seeds=2,
+                point_buckets=(64,),
+                vehicle_buckets=(1, 2),
+            ),
+            long_schedule_variants=("base",),
             points_sweep=(16, 24),
             faces_sweep=(59, 236),
             position_window_sweep=(4,),
@@ -137,6 +154,7 @@ class BenchSettings:
     def as_dict(self) -> dict:
         out = dataclasses.asdict(self)
         out["smc"] = dataclasses.asdict(self.smc)
+        out["long_schedule"] = dataclasses.asdict(self.long_schedule)
         return out
 
 
@@ -248,38 +266,56 @@ def _vehicle(workload, seed: int) -> _Vehicle:
     return _Vehicle(workload, jax.tree_util.tree_map(lambda x: np.asarray(x[0]), first))
 
 
-def bench_smc(workload, settings: BenchSettings, energy_fns: EnergyFns) -> dict:
-    """Seconds per vehicle of the whole sampler (paper settings) for each variant."""
+def _time_smc(vehicle, energy_fn, config: SMCConfig, key, settings: BenchSettings) -> dict:
     from vehrecon_jax.inference.smc import energy_evaluations
 
+    timing = time_calls(
+        lambda: _infer([vehicle], energy_fn, config, key),
+        repeats=settings.smc_repeats,
+        warmup=1,
+        budget_s=settings.smc_budget_s,
+    )
+    evaluations = energy_evaluations(config)
+    return {
+        "seconds_per_vehicle": timing.seconds,
+        "cpu_seconds_per_vehicle": timing.cpu_seconds,
+        "smc_compile_s": timing.compile_seconds,
+        "smc_repeats": timing.repeats,
+        "smc_all_seconds": list(timing.all_seconds),
+        "energy_evaluations": evaluations,
+        "smc_particles_per_s": evaluations / timing.seconds,
+        "refine": config.refine,
+        "final_energy": float(timing.output.energy[0]),
+    }
+
+
+def bench_smc(workload, settings: BenchSettings, energy_fns: EnergyFns) -> dict:
+    """Seconds per vehicle of the whole sampler (paper settings) for each variant; for the
+    variants of ``settings.long_schedule_variants`` also under ``settings.long_schedule``
+    (key ``long_schedule``, with its ``n_particles`` and ``n_iterations``)."""
     vehicle = _vehicle(workload, settings.seed)
     key = jax.random.PRNGKey(settings.seed + 7)
     out = {}
     for name in settings.variants:
-        config = _smc_config(settings, name)
         energy_fn = energy_fns(name)
-        timing = time_calls(
-            lambda energy_fn=energy_fn, config=config: _infer([vehicle], energy_fn, config, key),
-            repeats=settings.smc_repeats,
-            warmup=1,
-            budget_s=settings.smc_budget_s,
-        )
-        evaluations = energy_evaluations(config)
-        out[name] = {
-            "seconds_per_vehicle": timing.seconds,
-            "cpu_seconds_per_vehicle": timing.cpu_seconds,
-            "smc_compile_s": timing.compile_seconds,
-            "smc_repeats": timing.repeats,
-            "smc_all_seconds": list(timing.all_seconds),
-            "energy_evaluations": evaluations,
-            "smc_particles_per_s": evaluations / timing.seconds,
-            "refine": config.refine,
-            "final_energy": float(timing.output.energy[0]),
-        }
+        out[name] = _time_smc(vehicle, energy_fn, _smc_config(settings, name), key, settings)
         _log(
-            f"smc {name:12s} {timing.seconds:8.2f} s per vehicle "
-            f"(+{timing.compile_seconds:.1f} s first call)"
+            f"smc {name:12s} {out[name]['seconds_per_vehicle']:8.2f} s per vehicle "
+            f"(+{out[name]['smc_compile_s']:.1f} s first call)"
         )
+        if name in settings.long_schedule_variants:
+            long = dataclasses.replace(
+                settings.long_schedule,
+                refine=settings.long_schedule.refine or name == "full_refine",
+            )
+            entry = _time_smc(vehicle, energy_fn, long, key, settings)
+            entry.update(n_particles=long.n_particles, n_iterations=long.n_iterations)
+            out[name]["long_schedule"] = entry
+            _log(
+                f"smc {name:12s} {entry['seconds_per_vehicle']:8.2f} s per vehicle, long "
+                f"schedule {long.n_particles} x {long.n_iterations} "
+                f"(+{entry['smc_compile_s']:.1f} s first call)"
+            )
     return out
 
 
@@ -557,6 +593,9 @@ def _targets(results: dict) -> dict:
         "3d_vs_numpy_reference": speedups.get("3d_vs_numpy_3d"),
         "full_particles_per_s": variants.get("full", {}).get("particles_per_s"),
         "smc_full_seconds_per_vehicle": variants.get("full", {}).get("seconds_per_vehicle"),
+        "smc_full_long_schedule_seconds_per_vehicle": variants.get("full", {})
+        .get("long_schedule", {})
+        .get("seconds_per_vehicle"),
     }
     out = {}
     for key, description, threshold, kind in TARGETS:
