@@ -30,6 +30,13 @@ away from the seeds chosen so far). Measured on a front/back-ambiguous energy: t
 selection keeps both modes among the seeds to the last iteration in about half of the runs,
 separation 1 in all (``tests/inference/test_smc.py``). Off by default.
 
+Also beyond the paper, the same budget can be spent on a longer schedule
+(``config.LONG_SCHEDULE``: n_p = 100, n_it = 20, 2,100 evaluations;
+``experiments/configs/schedules/long.toml``): the last population is then drawn within
+0.85^19 w_0 (+-0.06 m, +-7 deg) of its seeds instead of 0.85^9 w_0 (+-0.35 m, +-42 deg), narrow
+enough for the keypoint term's wells. On the recovery scenes it turns the paper's 4-8/10 within
+0.25 m into 10/10 (``tests/inference/test_recovery.py``); the defaults stay the paper's.
+
 Energies enter only through ``energy(state) -> scalar`` (a closure over the observation, built
 by :func:`run_smc` from ``energy_fn(state, obs)``). NaN energies are treated as +inf so that a
 broken particle can never become a seed. Everything here is pure and jittable: the particles are
