@@ -1,0 +1,54 @@
+"""experiments/cnn_on_scenes.py's helpers on hand-computed cases (the CNN run itself is an
+experiment, not a test)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.experiments.scripts import load_script
+
+
+@pytest.fixture(scope="module")
+def script():
+    return load_script("cnn_on_scenes")
+
+
+def test_angular_error_wraps_around(script):
+    assert script.angular_error_deg(np.radians(350), np.radians(10)) == pytest.approx(20.0)
+    assert script.angular_error_deg(0.0, np.pi) == pytest.approx(180.0)
+    assert script.angular_error_deg(1.0, 1.0) == 0.0
+
+
+def test_peak_positions_map_crop_pixels_to_the_box(script):
+    heat = np.zeros((4, 4, 2), np.float32)
+    heat[1, 2, 0] = 0.9  # row 1, column 2
+    heat[3, 0, 1] = 0.2
+    positions, maxima = script.peak_positions(heat, (0.0, 10.0, 8.0, 18.0))  # 2 px per crop px
+    np.testing.assert_allclose(positions, [[5.0, 13.0], [1.0, 17.0]])
+    np.testing.assert_allclose(maxima, [0.9, 0.2])
+
+
+def test_summary_counts_shares_and_medians(script):
+    records = [
+        {
+            "viewpoint_error_deg": 10.0,
+            "type_correct": True,
+            "strong_peaks": 2,
+            "peak_error_box": 0.1,
+            "box_over_keypoint_extent_wh": [1.0, 1.2],
+        },
+        {
+            "viewpoint_error_deg": 170.0,
+            "type_correct": False,
+            "strong_peaks": 0,
+            "peak_error_box": None,
+        },
+    ]
+    s = script.summary(records)
+    assert s["n"] == 2
+    assert s["viewpoint_within_22_5_pct"] == 50.0 and s["viewpoint_front_back_pct"] == 50.0
+    assert s["type_top1_pct"] == 50.0 and s["vehicles_with_strong_peaks_pct"] == 50.0
+    assert s["peak_error_box_median"] == pytest.approx(0.1)
+    assert s["box_over_keypoint_extent_median_wh"] == [1.0, 1.2] and s["box_ratio_n"] == 1
+    assert script.summary([]) == {"n": 0}
