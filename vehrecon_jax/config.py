@@ -132,6 +132,9 @@ class EnergyConfig:
     w_shape: float = 1.0
     sigma_model_m: float = 0.10  # sigma_M, ASM generalisation error
     heatmap_size: int = 56  # resolution the energies sample heatmaps at
+    # Beyond the paper (0 = the paper): zero pixels around each CNN heatmap, so that model
+    # edges outside the detection box count against E_W (energy.heatmap.pad_heatmaps).
+    heatmap_margin: int = 0
 
     def __post_init__(self):
         _choice("variant", self.variant, VARIANTS)
@@ -145,6 +148,8 @@ class EnergyConfig:
                 raise ValueError(f"{name} must be non-negative, got {getattr(self, name)!r}")
         _positive("sigma_model_m", self.sigma_model_m)
         _positive("heatmap_size", self.heatmap_size)
+        if not (isinstance(self.heatmap_margin, int) and self.heatmap_margin >= 0):
+            raise ValueError(f"heatmap_margin must be an integer >= 0, got {self.heatmap_margin!r}")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -26,6 +26,7 @@ from vehrecon_jax.config import Config, EnergyConfig
 from vehrecon_jax.data.kitti import Calibration, Label
 from vehrecon_jax.detect.detection import Detection
 from vehrecon_jax.detect.under_vehicle import grid_without, ground_under_vehicles
+from vehrecon_jax.energy.heatmap import pad_heatmaps
 from vehrecon_jax.energy.observation import Observation, freespace_window, make_observation
 from vehrecon_jax.energy.total import active_terms, energy_terms, make_energy_fn, weight
 from vehrecon_jax.errors import InputError
@@ -341,10 +342,16 @@ class Reconstructor:
         n_types = len(model.type_names) or int(model.type_modes.shape[0])
         cnn_fields = {}
         if cnn_prediction is not None:
+            keypoint_heatmaps, wireframe_heatmaps, heatmap_boxes = pad_heatmaps(
+                cnn_prediction.keypoint_heatmaps,
+                cnn_prediction.wireframe_heatmaps,
+                cnn_prediction.heatmap_boxes,
+                cfg.energy.heatmap_margin,
+            )
             cnn_fields = dict(
-                keypoint_heatmaps=cnn_prediction.keypoint_heatmaps,
-                wireframe_heatmaps=cnn_prediction.wireframe_heatmaps,
-                heatmap_boxes=cnn_prediction.heatmap_boxes,
+                keypoint_heatmaps=keypoint_heatmaps,
+                wireframe_heatmaps=wireframe_heatmaps,
+                heatmap_boxes=heatmap_boxes,
                 viewpoint_probs=cnn_prediction.viewpoint_probs,
                 viewpoint_mode=cnn_prediction.viewpoint_mode,
                 type_probs=cnn_prediction.type_probs,

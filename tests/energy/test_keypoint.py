@@ -6,11 +6,17 @@ import dataclasses
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from tests.energy.models import box_model
 from tests.energy.scenes import jitted, jitted_value_and_grad, make_scene, perturb
 from vehrecon_jax.config import EnergyConfig
-from vehrecon_jax.energy.heatmap import bilinear_sample, image_to_heatmap
+from vehrecon_jax.energy.heatmap import (
+    bilinear_sample,
+    heatmap_pixel_centres,
+    image_to_heatmap,
+    pad_heatmaps,
+)
 from vehrecon_jax.energy.keypoint import HEATMAP_EPSILON, keypoint_heatmap
 from vehrecon_jax.geometry.camera import project, project_right
 from vehrecon_jax.geometry.ground import vehicle_to_camera
@@ -74,3 +80,41 @@ def test_gradient_moves_keypoints_towards_the_blobs():
     step = shifted._replace(translation=shifted.translation - 0.02 * grad.translation)
     assert float(energy(step, obs, MODEL, CFG)) < float(value)
     assert float(jnp.linalg.norm(grad.translation)) > 0
+
+
+def test_padding_keeps_pixel_centres_and_zeroes_the_margin():
+    rng = np.random.default_rng(0)
+    keypoint, wire = rng.uniform(0, 1, (2, 3, 5, 4)), rng.uniform(0, 1, (2, 4, 5, 4))
+    boxes = np.array([[10.0, 20.0, 18.0, 30.0], [5.0, 20.0, 13.0, 30.0]])
+    k2, w2, b2 = pad_heatmaps(keypoint, wire, boxes, 2)
+    assert k2.shape == (2, 3, 9, 8) and w2.shape == (2, 4, 9, 8)
+    np.testing.assert_array_equal(k2[:, :, 2:-2, 2:-2], keypoint)
+    np.testing.assert_array_equal(w2[:, :, 2:-2, 2:-2], wire)
+    assert k2.sum() == keypoint.sum() and w2.sum() == wire.sum()  # zeros around
+    for i in range(2):
+        inner = np.asarray(heatmap_pixel_centres(jnp.asarray(b2[i]), (9, 8)))[2:-2, 2:-2]
+        np.testing.assert_allclose(inner, heatmap_pixel_centres(jnp.asarray(boxes[i]), (5, 4)))
+    same = pad_heatmaps(keypoint, wire, boxes, 0)
+    assert all(np.array_equal(a, b) for a, b in zip(same, (keypoint, wire, boxes), strict=True))
+    with pytest.raises(ValueError, match="margin"):
+        pad_heatmaps(keypoint, wire, boxes, -1)
+
+
+def test_padding_leaves_the_keypoint_energy_unchanged():
+    """Keypoints count only inside the detection box (delta_c), where the padded heatmaps keep
+    their values, so E_K does not change (up to float32 rounding of the grown boxes)."""
+    for seed in range(4):
+        obs, state = make_scene(MODEL, seed=seed, heatmap_size=16)
+        k2, w2, b2 = pad_heatmaps(
+            obs.keypoint_heatmaps, obs.wireframe_heatmaps, obs.heatmap_boxes, 3
+        )
+        padded = dataclasses.replace(
+            obs,
+            keypoint_heatmaps=jnp.asarray(k2, jnp.float32),
+            wireframe_heatmaps=jnp.asarray(w2, jnp.float32),
+            heatmap_boxes=jnp.asarray(b2, jnp.float32),
+        )
+        for s in (state, perturb(state, seed, 0.5)):
+            assert float(energy(s, padded, MODEL, CFG)) == pytest.approx(
+                float(energy(s, obs, MODEL, CFG)), abs=1e-4
+            )

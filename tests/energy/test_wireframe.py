@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from tests.energy.models import box_model
 from tests.energy.scenes import all_finite, jitted, jitted_value_and_grad, make_scene, perturb
 from vehrecon_jax.config import EnergyConfig
+from vehrecon_jax.energy.heatmap import pad_heatmaps
 from vehrecon_jax.energy.wireframe import (
     BC_EPSILON,
     bhattacharyya_coefficient,
@@ -79,3 +80,43 @@ def test_energy_is_between_its_bounds():
         assert 4 * np.log(BC_EPSILON) - 1e-3 <= value <= 0.0
     _, grad = jitted_value_and_grad(wireframe_bhattacharyya)(state, obs, MODEL, CFG)
     assert all_finite(grad)
+
+
+def _padded(obs, margin):
+    keypoint, wire, boxes = pad_heatmaps(
+        obs.keypoint_heatmaps, obs.wireframe_heatmaps, obs.heatmap_boxes, margin
+    )
+    return dataclasses.replace(
+        obs,
+        keypoint_heatmaps=jnp.asarray(keypoint, jnp.float32),
+        wireframe_heatmaps=jnp.asarray(wire, jnp.float32),
+        heatmap_boxes=jnp.asarray(boxes, jnp.float32),
+    )
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.floats(0.0, 3.0), st.integers(1, 6))
+def test_a_zero_margin_never_lowers_the_wireframe_energy(seed, offset, margin):
+    """The margin adds model mass outside the box to the BC's normaliser and nothing to its
+    numerator (the heatmap is 0 there), so BC can only fall and E_W only rise."""
+    obs, state = make_scene(MODEL, seed=seed % 50, heatmap_size=16)
+    state = perturb(state, seed, offset)
+    plain = float(energy(state, obs, MODEL, CFG))
+    padded = float(energy(state, _padded(obs, margin), MODEL, CFG))
+    assert padded >= plain - 1e-5
+    assert padded <= 0.0
+
+
+def test_a_zero_margin_shifts_the_preference_from_too_large_to_too_small():
+    """Without a margin, model edges that leave the box cost nothing, which favours a model
+    drawn too large (too close); the margin charges them."""
+    obs, state = make_scene(MODEL, seed=3, heatmap_size=24)
+    own = jnp.clip(images(state, obs, MODEL, CFG), 0.0, 1.0)
+    obs = dataclasses.replace(obs, wireframe_heatmaps=own)
+    closer = state._replace(translation=state.translation * 0.85)  # drawn larger
+    farther = state._replace(translation=state.translation / 0.85)  # drawn smaller
+
+    def closer_minus_farther(o):
+        return float(energy(closer, o, MODEL, CFG)) - float(energy(farther, o, MODEL, CFG))
+
+    assert closer_minus_farther(_padded(obs, 8)) > closer_minus_farther(obs) + 0.05

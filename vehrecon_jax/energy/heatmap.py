@@ -9,6 +9,7 @@ coordinates ``x = (u - u0) w / (u1 - u0) - 1/2`` (likewise ``y``) pixel centres 
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 
 def image_to_heatmap(uv: jnp.ndarray, box: jnp.ndarray, shape: tuple[int, int]) -> jnp.ndarray:
@@ -49,3 +50,37 @@ def bilinear_sample(heatmap: jnp.ndarray, xy: jnp.ndarray) -> jnp.ndarray:
     top = (1 - fx) * at(x0, y0) + fx * at(x0 + 1, y0)
     bottom = (1 - fx) * at(x0, y0 + 1) + fx * at(x0 + 1, y0 + 1)
     return (1 - fy) * top + fy * bottom
+
+
+def pad_heatmaps(keypoint_heatmaps, wireframe_heatmaps, heatmap_boxes, margin: int):
+    """Zeros ``margin`` heatmap pixels wide around every heatmap; the boxes grow to match.
+
+    Beyond the paper. The CNN sees only its crop, so its heatmaps say nothing outside the
+    detection box, and the wireframe likelihood's Bhattacharyya coefficient, summed over the
+    heatmap's pixels only, does not see model edges that leave the box: a model drawn too large
+    loses nothing for its parts outside. With a zero margin those parts count against it (the
+    box holds the whole visible vehicle, so no edge should lie outside). The pixel size and the
+    positions of the original pixel centres are unchanged, so bilinear keypoint samples inside
+    the original heatmap keep their values.
+
+    Args:
+      keypoint_heatmaps: (2, C_A, h, w); wireframe_heatmaps: (2, 4, h, w).
+      heatmap_boxes: (2, 4) the image boxes the heatmaps cover.
+      margin: pixels added on every side (0: unchanged).
+    Returns:
+      (keypoint (2, C_A, h + 2m, w + 2m), wireframe (2, 4, h + 2m, w + 2m), boxes (2, 4)),
+      NumPy arrays.
+    """
+    if margin < 0:
+        raise ValueError(f"margin must be >= 0, got {margin}")
+    keypoint_heatmaps = np.asarray(keypoint_heatmaps)
+    wireframe_heatmaps = np.asarray(wireframe_heatmaps)
+    boxes = np.asarray(heatmap_boxes, dtype=np.float64)
+    if margin == 0:
+        return keypoint_heatmaps, wireframe_heatmaps, boxes
+    width = ((0, 0), (0, 0), (margin, margin), (margin, margin))
+    h, w = keypoint_heatmaps.shape[-2:]
+    pixel_u = (boxes[:, 2] - boxes[:, 0]) / w
+    pixel_v = (boxes[:, 3] - boxes[:, 1]) / h
+    grow = margin * np.stack([-pixel_u, -pixel_v, pixel_u, pixel_v], axis=1)
+    return np.pad(keypoint_heatmaps, width), np.pad(wireframe_heatmaps, width), boxes + grow
