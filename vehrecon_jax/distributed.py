@@ -55,7 +55,10 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
             n_workers=workers,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=None,
+            # The scheduler's HTTP server binds 8787 even without a dashboard and only warns
+            # when another cluster holds it (an error where warnings are errors, as in the
+            # tests): a free port chosen by the system avoids the clash.
+            dashboard_address=":0",
             silence_logs=logging.WARNING,
         ) as cluster,
         Client(cluster) as client,
