@@ -28,9 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
-from vehrecon_jax import cli
-from vehrecon_jax.cnn import infer
-from vehrecon_jax.data.kitti import read_calib
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from cnn_on_scenes import project  # noqa: E402
+
+from vehrecon_jax import cli  # noqa: E402
+from vehrecon_jax.cnn import infer  # noqa: E402
+from vehrecon_jax.data.kitti import read_calib  # noqa: E402
 
 
 def keypoint_boxes(root: Path) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
@@ -43,11 +47,9 @@ def keypoint_boxes(root: Path) -> tuple[np.ndarray, list[tuple[np.ndarray, np.nd
             if vehicle["bbox_visible"] is None or vehicle["label_row"] is None:
                 continue
             points = np.asarray(vehicle["keypoints_cam0"], dtype=np.float64)
-            homogeneous = np.c_[points, np.ones(len(points))]
             pair = []
             for projection in (calib.P2, calib.P3):
-                h = homogeneous @ projection.T
-                uv = h[:, :2] / h[:, 2:]
+                uv = project(points, projection)
                 pair.append(np.concatenate([uv.min(axis=0), uv.max(axis=0)]))
             label_boxes.append(np.asarray(vehicle["bbox_visible"], dtype=np.float64))
             boxes.append(tuple(pair))

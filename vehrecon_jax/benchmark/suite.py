@@ -116,6 +116,9 @@ class BenchSettings:
     @classmethod
     def tiny(cls) -> BenchSettings:
         """A seconds-long run for the harness's own tests (not the standard workload)."""
+        smc = SMCConfig(
+            n_particles=8, n_iterations=1, n_seeds=2, point_buckets=(64,), vehicle_buckets=(1, 2)
+        )
         return cls(
             n_points=24,
             n_particles=8,
@@ -124,21 +127,9 @@ class BenchSettings:
             repeats=1,
             variants=("base", "full"),
             vehicles_variant="base",
-            smc=SMCConfig(
-                n_particles=8,
-                n_iterations=1,
-                n_seeds=2,
-                point_buckets=(64,),
-                vehicle_buckets=(1, 2),
-            ),
+            smc=smc,
             smc_repeats=1,
-            long_schedule=SMCConfig(
-                n_particles=4,
-                n_iterations=2,
-                n_seeds=2,
-                point_buckets=(64,),
-                vehicle_buckets=(1, 2),
-            ),
+            long_schedule=dataclasses.replace(smc, n_particles=4, n_iterations=2),
             long_schedule_variants=("base",),
             points_sweep=(16, 24),
             faces_sweep=(59, 236),
@@ -231,8 +222,9 @@ class EnergyFns:
         return self._fns[variant]
 
 
-def _smc_config(settings: BenchSettings, variant: str) -> SMCConfig:
-    return dataclasses.replace(settings.smc, refine=settings.smc.refine or variant == "full_refine")
+def _smc_config(base: SMCConfig, variant: str) -> SMCConfig:
+    """``base`` with the gradient refinement on for ``full_refine``."""
+    return dataclasses.replace(base, refine=base.refine or variant == "full_refine")
 
 
 def _infer(workloads, energy_fn, config: SMCConfig, key):
@@ -298,16 +290,13 @@ def bench_smc(workload, settings: BenchSettings, energy_fns: EnergyFns) -> dict:
     out = {}
     for name in settings.variants:
         energy_fn = energy_fns(name)
-        out[name] = _time_smc(vehicle, energy_fn, _smc_config(settings, name), key, settings)
+        out[name] = _time_smc(vehicle, energy_fn, _smc_config(settings.smc, name), key, settings)
         _log(
             f"smc {name:12s} {out[name]['seconds_per_vehicle']:8.2f} s per vehicle "
             f"(+{out[name]['smc_compile_s']:.1f} s first call)"
         )
         if name in settings.long_schedule_variants:
-            long = dataclasses.replace(
-                settings.long_schedule,
-                refine=settings.long_schedule.refine or name == "full_refine",
-            )
+            long = _smc_config(settings.long_schedule, name)
             entry = _time_smc(vehicle, energy_fn, long, key, settings)
             entry.update(n_particles=long.n_particles, n_iterations=long.n_iterations)
             out[name]["long_schedule"] = entry
@@ -545,7 +534,7 @@ def bench_scaling(model, settings: BenchSettings, cfg: EnergyConfig, energy_fns:
         )
         _log(f"scaling F={n_faces:5d} {settings.n_particles / timing.seconds:10.0f} particles/s")
     variant = settings.vehicles_variant
-    config = _smc_config(settings, variant)
+    config = _smc_config(settings.smc, variant)
     energy_fn = energy_fns(variant)
     key = jax.random.PRNGKey(settings.seed + 11)
     for n_vehicles in settings.vehicles_sweep:
