@@ -114,11 +114,23 @@ def test_position_prior_grid_only_loses_ground_seen_under_vehicles(frame_result,
     assert np.all(grid.n_ground <= plain.n_ground) and grid.n_ground.sum() < plain.n_ground.sum()
 
 
-def test_cnn_for_other_types_than_the_shape_model_is_rejected():
-    """type_probs are read by index, so the CNN's type list must be the shape model's."""
+def test_cnn_for_other_types_is_mapped_to_the_shape_models_types_by_name():
+    """type_probs are read by index: a CNN for other types is re-expressed over the shape
+    model's types (by name); one that cannot be re-expressed is rejected."""
 
     class OtherTypesCNN:
         type_names = ("compact", "sedan", "SUV", "estate", "truck", "van")  # the CAD ASM's
 
+        def with_type_order(self, names):
+            mapped = OtherTypesCNN()
+            mapped.type_names = tuple(names)
+            return mapped
+
+    reconstructor = Reconstructor(Config(), cnn=OtherTypesCNN())
+    assert reconstructor.cnn.type_names == tuple(reconstructor.model.type_names)
+
+    class UnmappableCNN:
+        type_names = ("compact", "sedan")
+
     with pytest.raises(InputError, match="CNN types"):
-        Reconstructor(Config(), cnn=OtherTypesCNN())
+        Reconstructor(Config(), cnn=UnmappableCNN())

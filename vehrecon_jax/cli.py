@@ -20,6 +20,7 @@ COMMANDS = (
     "detect",
     "learn_asm",
     "synth",
+    "scene_crops",
     "train_cnn",
     "eval_cnn",
     "reconstruct",

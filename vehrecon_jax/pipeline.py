@@ -242,16 +242,21 @@ class Reconstructor:
             model = load_shape_model_from_config(config.shape)
         self.config = config
         self.model = model
-        self.cnn = cnn
         cnn_types = tuple(getattr(cnn, "type_names", ()) or ())
         if cnn_types and model.type_names and cnn_types != tuple(model.type_names):
-            # type_probs are read by index: a CNN trained for another shape model's types
-            # would silently weight the wrong type modes
-            raise InputError(
-                config.cnn.weights or "CNN weights",
-                f"CNN types {cnn_types} differ from the shape model's {tuple(model.type_names)}"
-                " ([shape].asm_path); use weights trained for this shape model",
-            )
+            # type_probs are read by index: re-express the CNN's distribution over the shape
+            # model's types by name (types the CNN does not know get probability 0)
+            if not hasattr(cnn, "with_type_order"):
+                raise InputError(
+                    config.cnn.weights or "CNN weights",
+                    f"CNN types {cnn_types} differ from the shape model's "
+                    f"{tuple(model.type_names)} ([shape].asm_path)",
+                )
+            unknown = sorted(set(model.type_names) - set(cnn_types))
+            cnn = cnn.with_type_order(model.type_names)
+            if unknown:
+                log.info("CNN knows no %s: those types get type probability 0", unknown)
+        self.cnn = cnn
         self.clear_under_vehicles = clear_under_vehicles
         self.front_back_check = front_back_check
         self.energy_config = energy_config_for(config.energy, has_cnn=cnn is not None)

@@ -123,3 +123,27 @@ def test_shipped_narrow_weights_load_and_see_a_rendered_car():
     centres = (np.arange(vp.shape[-1]) + 0.5) * 2 * np.pi / vp.shape[-1]
     near = np.abs((centres - np.pi / 2 + np.pi) % (2 * np.pi) - np.pi) <= np.pi / 4
     assert vp[0][near].sum() > 0.5
+
+
+def test_type_order_matches_the_shape_models_types_by_name(predictor):
+    """The network's distribution over a, b, ..., g re-expressed over other names: hand-computed
+    from the raw probabilities (known names keep their share, unknown ones get 0)."""
+    rng = np.random.default_rng(3)
+    crops = rng.uniform(size=(3, SIZE, SIZE, 3)).astype(np.float32)
+    _, _, raw = predictor.run_crops(crops)
+    mapped = predictor.with_type_order(("g", "x", "a", "c"))
+    assert mapped.type_names == ("g", "x", "a", "c")
+    assert predictor.type_names == tuple("abcdefg")  # the original is unchanged
+    _, _, types = mapped.run_crops(crops)
+    known = raw[:, [6, 0, 2]]
+    expected = np.stack(
+        [known[:, 0], np.zeros(3), known[:, 1], known[:, 2]], axis=1
+    ) / known.sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(types, expected, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(types.sum(axis=1), 1.0, atol=1e-6)
+    assert predictor.with_type_order(tuple("abcdefg")) is predictor
+
+
+def test_type_order_without_a_shared_name_is_an_error(predictor):
+    with pytest.raises(InputError, match="share none"):
+        predictor.with_type_order(("compact", "sedan"))

@@ -113,7 +113,43 @@ class CNNPredictor:
 
     @property
     def type_names(self) -> tuple[str, ...]:
-        return tuple(self.meta.get("type_names", ()))
+        names = tuple(self.meta.get("type_names", ()))
+        return names if self._type_order is None else self._type_order[0]
+
+    _type_order = None  # (names, (T_out, T_cnn) selection matrix) set by with_type_order
+
+    def with_type_order(self, type_names) -> CNNPredictor:
+        """This network with its type distribution re-expressed over ``type_names`` (a shape
+        model's types), matched by name: ``p'(t) = p(t) / sum_{u known} p(u)`` for the types the
+        network knows, 0 for the others (e.g. a network trained without 'sports' used with the
+        template shape model, which has them).
+
+        Raises:
+          InputError: the network records no type names, or shares none with ``type_names``.
+        """
+        own = tuple(self.meta.get("type_names", ()))
+        target = tuple(type_names)
+        if not own:
+            raise InputError("CNN weights", "record no type names to match")
+        if own == target:
+            return self
+        if not set(own) & set(target):
+            raise InputError(
+                "CNN weights", f"CNN types {own} share none with the shape model's {target}"
+            )
+        select = np.zeros((len(target), len(own)), np.float32)
+        for j, name in enumerate(target):
+            if name in own:
+                select[j, own.index(name)] = 1.0
+        other = CNNPredictor(self.arch, self.variables, self.input_size, self.meta)
+        other._type_order = (target, select)
+        return other
+
+    def _types_out(self, type_probs: np.ndarray) -> np.ndarray:
+        if self._type_order is None:
+            return type_probs
+        mapped = type_probs @ self._type_order[1].T
+        return mapped / np.maximum(mapped.sum(axis=-1, keepdims=True), 1e-12)
 
     def run_crops(self, crops: np.ndarray):
         """(N, S, S, 3) float crops in [0, 1] -> heatmaps (N,S,S,C_A+4), viewpoint, type probs."""
@@ -122,7 +158,7 @@ class CNNPredictor:
         batch = np.zeros((padded, self.input_size, self.input_size, 3), np.float32)
         batch[:n] = crops
         heat, vp, ty = self._run(self.variables, jnp.asarray(batch))
-        return np.asarray(heat[:n]), np.asarray(vp[:n]), np.asarray(ty[:n])
+        return np.asarray(heat[:n]), np.asarray(vp[:n]), self._types_out(np.asarray(ty[:n]))
 
     def crops(self, image: np.ndarray, boxes) -> np.ndarray:
         image = np.asarray(image)

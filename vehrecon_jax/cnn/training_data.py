@@ -148,6 +148,39 @@ def _visible(points_c, uv, depth, tolerance_m=0.1):
     return inside & (z <= best + tolerance_m + 0.01 * z)
 
 
+def side_maps(keypoints_v, keypoints_c, intrinsics, depth, box, size: int, sigma: float):
+    """(S, S, 4) float32 wireframe-side targets of one vehicle in the crop of ``box``.
+
+    For each side (front, back, left, right; ``topology.edge_sides`` of this vehicle) the visible
+    pieces of its edges: points every pixel along each edge, kept where the z-buffer ``depth``
+    shows them (:func:`_visible`), drawn as polylines blurred by ``sigma`` (fraction of S).
+    ``keypoints_c``: the vehicle's keypoints in the camera frame of ``intrinsics``.
+    """
+    sides = topo.edge_sides(keypoints_v)
+    wire = np.zeros((size, size, 4), dtype=np.float32)
+    box_px = max(box[2] - box[0], box[3] - box[1])
+    for w in range(4):
+        edges = topo.EDGES[sides[:, w]]
+        if len(edges) == 0:
+            continue
+        pa, pb = keypoints_c[edges[:, 0]], keypoints_c[edges[:, 1]]
+        ua, ub = project_points(pa, intrinsics), project_points(pb, intrinsics)
+        counts = np.clip(np.linalg.norm(ub - ua, axis=1), 2, 4 * box_px).astype(int) + 1
+        edge_of = np.repeat(np.arange(len(edges)), counts)
+        first = np.cumsum(counts) - counts
+        t = ((np.arange(len(edge_of)) - first[edge_of]) / (counts[edge_of] - 1))[:, None]
+        pts = pa[edge_of] + t * (pb[edge_of] - pa[edge_of])
+        puv = project_points(pts, intrinsics)
+        vis = _visible(pts, puv, depth)
+        xy = image_to_crop(puv, box, size)
+        # runs of consecutive visible points of one edge are the drawn polylines
+        starts = vis & ~np.r_[False, vis[:-1] & (edge_of[1:] == edge_of[:-1])]
+        run_id = np.cumsum(starts) - 1
+        polylines = np.split(xy[vis], np.flatnonzero(np.diff(run_id[vis])) + 1) if vis.any() else []
+        wire[..., w] = wireframe_map(polylines, size, sigma * size)
+    return wire
+
+
 def render_sample(
     keypoints_v: np.ndarray,
     type_index: int,
@@ -262,38 +295,7 @@ def render_sample(
     crop_xy = image_to_crop(uv, box, size)
     keypoints = (crop_xy + 0.5) / size
 
-    sides = topo.edge_sides(keypoints_v)
-    wire = np.zeros((size, size, 4), dtype=np.float32)
-    box_px = max(box[2] - box[0], box[3] - box[1])
-    for w in range(4):
-        polylines = []
-        for a, b in topo.EDGES[sides[:, w]]:
-            pa, pb = body_c[a], body_c[b]
-            n = int(
-                np.clip(
-                    np.linalg.norm(
-                        project_points(np.stack([pa, pb]), intr)[1]
-                        - project_points(np.stack([pa, pb]), intr)[0]
-                    ),
-                    2,
-                    4 * box_px,
-                )
-            )
-            t = np.linspace(0, 1, n + 1)[:, None]
-            pts = pa + t * (pb - pa)
-            puv = project_points(pts, intr)
-            vis = _visible(pts, puv, view.depth)
-            xy = image_to_crop(puv, box, size)
-            run: list[np.ndarray] = []
-            for point, ok in zip(xy, vis, strict=False):
-                if ok:
-                    run.append(point)
-                elif run:
-                    polylines.append(np.array(run))
-                    run = []
-            if run:
-                polylines.append(np.array(run))
-        wire[..., w] = wireframe_map(polylines, size, settings.wireframe_sigma * size)
+    wire = side_maps(keypoints_v, body_c, intr, view.depth, box, size, settings.wireframe_sigma)
     return Sample(
         image=crop,
         wireframe=np.round(wire * 255).astype(np.uint8),

@@ -12,6 +12,16 @@ learning part of ``experiments/cad_split.py``) for training and those of DIR2 (t
 for validation, each registered to the shape topology and rendered like the template vehicles
 (:func:`vehrecon_jax.cnn.training_data.cad_vehicles`; registrations cached in
 ``--registrations``, default ``OUT/cad_keypoints``). The type classes are the shape model's.
+
+``--crops DIR --val-crops DIR2`` trains on crops cut from rendered street scenes of CAD meshes
+(``vehrecon scene-crops``, :mod:`vehrecon_jax.cnn.scene_crops`): the domain the network is used
+on (scene renderer, CAD triangles, KITTI-style silhouette boxes, truncation and occlusion). Both
+folders must come from the learning part of the split (for DIR2 another seed, so validation
+frames are not training frames): the validation loss picks the ``best/`` weights and drives the
+learning-rate schedule, so a held-out folder there would select on the benchmark.
+
+Every epoch is checkpointed; the same command continues a stopped run (``--no-resume`` starts
+afresh). ``OUT/learning_curve.png`` plots the history after each run.
 """
 
 from __future__ import annotations
@@ -55,6 +65,10 @@ def register(subparsers) -> None:
     parser.add_argument("--cad", type=Path, help="train on crops of the CAD meshes in this folder")
     parser.add_argument("--val-cad", type=Path, help="validate on the CAD meshes in this folder")
     parser.add_argument("--registrations", type=Path, help="CAD registration cache folder")
+    parser.add_argument(
+        "--crops", type=Path, help="train on the scene crops of this folder (vehrecon scene-crops)"
+    )
+    parser.add_argument("--val-crops", type=Path, help="validate on the scene crops of this folder")
     parser.add_argument("--no-resume", action="store_true", help="start afresh")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     parser.set_defaults(run=run)
@@ -181,17 +195,25 @@ def run(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, preprocessing=preprocessing)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    cache = args.registrations or out / "cad_keypoints"
-    vehicle_sets = _vehicle_sets(cfg, shape.type_names, args.cad, args.val_cad, cache)
-    train, val = datasets(cfg, out, not args.quiet, vehicle_sets)
+    if args.crops is not None or args.val_crops is not None:
+        train, val, source = scene_crop_datasets(args, cfg, shape.type_names)
+        vehicle_sets = ((None, None, None, source["train"]), (None, None, None, source["val"]))
+    else:
+        cache = args.registrations or out / "cad_keypoints"
+        vehicle_sets = _vehicle_sets(cfg, shape.type_names, args.cad, args.val_cad, cache)
+        train, val = datasets(cfg, out, not args.quiet, vehicle_sets)
     meta = {
         "type_names": list(shape.type_names),
         "keypoint_names": [shape.keypoint_names[i] for i in appearance],
         "cnn_config": dataclasses.asdict(cfg),
         "training_data": {
-            "source": "rendered "
-            + ("CAD meshes" if args.cad else "template vehicles")
-            + " (vehrecon_jax.cnn.training_data)",
+            "source": (
+                "scene crops (vehrecon_jax.cnn.scene_crops)"
+                if args.crops
+                else "rendered "
+                + ("CAD meshes" if args.cad else "template vehicles")
+                + " (vehrecon_jax.cnn.training_data)"
+            ),
             "n_train": int(len(train["images"])),
             "n_val": int(len(val["images"])),
             "train_vehicles": vehicle_sets[0][3],
@@ -215,6 +237,9 @@ def run(args: argparse.Namespace) -> int:
         initial_variables=variables,
     )
     if result["history"]:
+        from vehrecon_jax.cnn.figures import learning_curve
+
+        learning_curve(result["history"], out / "learning_curve.png", title=str(out))
         last = result["history"][-1]
         print(
             f"epoch {last['epoch']}: val loss {last['val_loss']:.4f}, "
@@ -223,6 +248,46 @@ def run(args: argparse.Namespace) -> int:
         )
     print(f"weights: {out} (last), {out / 'best'} (best validation loss)")
     return 0
+
+
+#: The arrays of a scene-crop shard that training reads (the rest are per-crop records).
+TRAINING_KEYS = ("images", "wireframe", "keypoints", "keypoint_visible", "viewpoint", "type")
+
+
+def scene_crop_datasets(args, cfg, type_names):
+    """(train, val, provenance) from ``--crops`` / ``--val-crops`` folders of scene crops."""
+    from vehrecon_jax.cnn.scene_crops import load_shards, read_manifest
+
+    if args.crops is None or args.val_crops is None:
+        raise InputError("--crops/--val-crops", "give both (training and validation crops)")
+    if args.cad is not None or args.val_cad is not None:
+        raise InputError("--crops", "give either --crops/--val-crops or --cad/--val-cad")
+    data, source = [], {}
+    for name, folder, limit in (
+        ("train", args.crops, args.n_train),  # all crops unless --n-train / --n-val
+        ("val", args.val_crops, args.n_val),
+    ):
+        manifest = read_manifest(folder) if (folder / "manifest.json").is_file() else {}
+        arrays = load_shards(folder, limit)
+        if tuple(manifest.get("type_names", ())) != tuple(type_names):
+            raise InputError(
+                folder / "manifest.json",
+                f"crop types {manifest.get('type_names')} differ from the shape model's "
+                f"{tuple(type_names)} (render with --asm of this shape model)",
+            )
+        size = arrays["images"].shape[1]
+        if size != cfg.input_size:
+            raise InputError(folder, f"crops are {size} px, the network's input {cfg.input_size}")
+        data.append({k: arrays[k] for k in TRAINING_KEYS})
+        source[name] = (
+            f"{len(arrays['images'])} scene crops of {folder} (seed {manifest.get('seed')}, "
+            f"{manifest.get('frames')} frames, meshes {manifest.get('cad_models')})"
+        )
+    if set(read_manifest(args.crops)["cad_models"]) != set(read_manifest(args.val_crops)["cad_models"]):
+        log.warning("training and validation crops come from different mesh sets")
+    if read_manifest(args.crops)["seed"] == read_manifest(args.val_crops)["seed"]:
+        raise InputError("--val-crops", "has the training crops' seed: the same frames")
+    return data[0], data[1], source
 
 
 def _template_type_names():

@@ -17,6 +17,7 @@ The elevation is the angle under which the vehicle's origin sees the camera cent
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 
 def ray_azimuth(translation):
@@ -35,6 +36,15 @@ def ray_azimuth(translation):
 def viewpoint_azimuth(translation, heading):
     """``vartheta = pi + rho - theta`` in [0, 2 pi)."""
     return (jnp.pi + ray_azimuth(translation) - heading) % (2 * jnp.pi)
+
+
+def viewpoint_azimuth_numpy(translation, heading) -> np.ndarray:
+    """:func:`viewpoint_azimuth` in NumPy float64, for data generation on the host (no JAX
+    dispatch or compilation per array shape); the same convention (tested to agree)."""
+    t = np.asarray(translation, dtype=np.float64)
+    rho = np.arctan2(t[..., 1], t[..., 0])
+    rho = np.where(t[..., 0] ** 2 + t[..., 1] ** 2 < 1e-12, 0.0, rho)
+    return np.mod(np.pi + rho - np.asarray(heading, dtype=np.float64), 2 * np.pi)
 
 
 def heading_from_viewpoint(viewpoint, translation):

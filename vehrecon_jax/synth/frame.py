@@ -70,6 +70,9 @@ class SynthConfig:
     min_distance: float = 4.0
     max_distance: float = 45.0
     lidar: bool = True
+    right_view: bool = True  # False: left view only (training crops; no disparity, no LiDAR)
+    free_heading_probability: float = 0.0  # layout.place_vehicles' free role (training only)
+    max_along_m: float = 45.0  # farthest placement along the road
 
     def calibration(self) -> Calibration:
         k = np.array([[self.focal, 0, self.cx], [0, self.focal, self.cy], [0, 0, 1.0]])
@@ -94,6 +97,66 @@ class SynthConfig:
         return Intrinsics(self.focal, self.focal, self.cx, self.cy, self.width, self.height)
 
 
+@dataclasses.dataclass(frozen=True)
+class FrameLook:
+    """Domain randomisation of a frame's appearance, for training crops (beyond the benchmark).
+
+    The defaults are the benchmark's renderer exactly (same values, no extra random draws): a
+    range ``(a, a)`` is the constant ``a``; a probability of 0 draws nothing.
+
+    Attributes:
+      random_paint_probability: share of vehicles painted a uniformly random colour (HSV with
+        any hue) instead of a street paint.
+      glass_albedo_scale: multiplies the window glass albedo (dark tinted to light).
+      light_albedo_scale: multiplies the head/tail light colour (dim to bright).
+      sun_elevation_deg, ambient, exposure: the sun's elevation, the ambient term and the
+        exposure (all uniform in their range).
+      sky_scale: multiplies the sky's colours (overcast-bright to dim).
+      gamma, blur_sigma_px, noise_sigma: the sensor model (:func:`~vehrecon_jax.render.sensor.
+        expose`), uniform in their ranges, one draw per frame.
+    """
+
+    random_paint_probability: float = 0.0
+    glass_albedo_scale: tuple[float, float] = (1.0, 1.0)
+    light_albedo_scale: tuple[float, float] = (1.0, 1.0)
+    sun_elevation_deg: tuple[float, float] = (25.0, 65.0)
+    ambient: tuple[float, float] = (0.35, 0.55)
+    exposure: tuple[float, float] = (0.9, 1.2)
+    sky_scale: tuple[float, float] = (1.0, 1.0)
+    gamma: tuple[float, float] = (2.2, 2.2)
+    blur_sigma_px: tuple[float, float] = (0.6, 0.6)
+    noise_sigma: tuple[float, float] = (1.5, 1.5)
+
+
+#: A wide randomisation for CNN training crops (:mod:`vehrecon_jax.cnn.scene_crops`).
+TRAINING_LOOK = FrameLook(
+    random_paint_probability=0.3,
+    glass_albedo_scale=(0.3, 4.0),
+    light_albedo_scale=(0.6, 1.3),
+    sun_elevation_deg=(8.0, 80.0),
+    ambient=(0.2, 0.7),
+    exposure=(0.6, 1.5),
+    sky_scale=(0.6, 1.15),
+    gamma=(1.7, 2.8),
+    blur_sigma_px=(0.3, 1.4),
+    noise_sigma=(0.5, 4.0),
+)
+
+
+def _draw(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
+    """Uniform in ``bounds``; a constant range draws nothing (keeps the benchmark's stream)."""
+    lo, hi = bounds
+    return float(lo) if lo == hi else float(rng.uniform(lo, hi))
+
+
+def random_paint(rng: np.random.Generator) -> tuple[float, float, float]:
+    """A linear-RGB paint of any hue: HSV with saturation U(0, 1), value U(0.03, 0.9)."""
+    import colorsys
+
+    hue, sat, val = rng.uniform(), rng.uniform(), rng.uniform(0.03, 0.9)
+    return tuple(float(c) ** 2.2 for c in colorsys.hsv_to_rgb(hue, sat, val ** (1 / 2.2)))
+
+
 @dataclasses.dataclass
 class VehicleInstance:
     """A placed vehicle (instance id k = index + 1)."""
@@ -107,9 +170,9 @@ class VehicleInstance:
 @dataclasses.dataclass
 class SynthFrame:
     left: np.ndarray  # (H, W, 3) uint8
-    right: np.ndarray
+    right: np.ndarray | None  # None without SynthConfig.right_view
     view_left: View
-    view_right: View
+    view_right: View | None
     calib: Calibration
     rig: StereoRig
     plane: GroundPlane
@@ -147,9 +210,15 @@ def vehicle_vertices_in_camera(ground: GroundFrame, placement: Placement, vertic
 
 
 def make_frame(
-    rng: np.random.Generator, library: list[VehicleModel], config: SynthConfig = SynthConfig()
+    rng: np.random.Generator,
+    library: list[VehicleModel],
+    config: SynthConfig = SynthConfig(),
+    look: FrameLook = FrameLook(),
 ) -> SynthFrame:
-    """Samples and renders one frame."""
+    """Samples and renders one frame (``look``: appearance randomisation, default none).
+
+    Without ``config.right_view`` the right image and view are None and no LiDAR is swept.
+    """
     calib = config.calibration()
     rig = calib.rig
     plane, ground = camera_pose(rng, config)
@@ -174,17 +243,25 @@ def make_frame(
         half_fov,
         config.min_distance,
         config.max_distance,
+        free_probability=config.free_heading_probability,
+        max_along=config.max_along_m,
     )
     vehicles = []
-    glass = builder.material(Material((0.03, 0.035, 0.04), 0.3, 0.05, 0.6, 60.0, 0.25))
+    g = _draw(rng, look.glass_albedo_scale)
+    glass_albedo = (0.03 * g, 0.035 * g, 0.04 * g)
+    glass = builder.material(Material(glass_albedo, 0.3, 0.05, 0.6, 60.0, 0.25))
     tyre = builder.material(Material((0.04, 0.04, 0.04), 0.4, 0.01))
     for index, placement in enumerate(placements):
         model = library[placement.model]
         paint = sample_paint(rng)
+        if look.random_paint_probability > 0 and rng.random() < look.random_paint_probability:
+            paint = random_paint(rng)
         paint_mat = builder.material(Material(paint, 0.10, 0.06, 0.35, 25.0, 0.1))
+        light_colour = np.array((0.75, 0.72, 0.65) if rng.random() < 0.5 else (0.55, 0.08, 0.05))
+        light_colour = np.clip(light_colour * _draw(rng, look.light_albedo_scale), 0.0, 1.0)
         light_mat = builder.material(
             Material(
-                (0.75, 0.72, 0.65) if rng.random() < 0.5 else (0.55, 0.08, 0.05),
+                tuple(float(c) for c in light_colour),
                 0.1,
                 0.02,
                 0.5,
@@ -218,26 +295,44 @@ def make_frame(
         )
         vehicles.append(VehicleInstance(model, placement, paint, vertices_c))
 
-    sun_el = np.deg2rad(rng.uniform(25, 65))
+    sun_el = np.deg2rad(rng.uniform(*look.sun_elevation_deg))
     sun_az = rng.uniform(-np.pi, np.pi)
     sun_g = np.array(
         [np.cos(sun_el) * np.cos(sun_az), np.cos(sun_el) * np.sin(sun_az), np.sin(sun_el)]
     )
+    ambient = float(rng.uniform(*look.ambient))
+    sky = _draw(rng, look.sky_scale)
+    sky_colours = {}
+    if sky != 1.0:
+        defaults = Scene([], [])
+        sky_colours = {
+            "sky_top": tuple(float(c) * sky for c in defaults.sky_top),
+            "sky_horizon": tuple(float(c) * sky for c in defaults.sky_horizon),
+        }
     scene = Scene(
         builder.meshes,
         builder.materials,
         sun_direction=tuple(ground.rotation @ sun_g),
-        ambient=float(rng.uniform(0.35, 0.55)),
+        ambient=ambient,
+        **sky_colours,
     )
     packed = scene.packed()
     eye = np.eye(3)
     view_left = render_view(packed, eye, np.zeros(3), config.intrinsics)
-    view_right = render_view(packed, eye, np.array([-rig.baseline, 0.0, 0.0]), config.intrinsics)
-    exposure = rng.uniform(0.9, 1.2)
-    left = expose(view_left.radiance, rng, exposure, rng.uniform(0.97, 1.03))
-    right = expose(view_right.radiance, rng, exposure, rng.uniform(0.97, 1.03))
-    velodyne = None
-    if config.lidar:
+    sensor = {
+        "gamma": _draw(rng, look.gamma),
+        "blur_sigma_px": _draw(rng, look.blur_sigma_px),
+        "noise_sigma": _draw(rng, look.noise_sigma),
+    }
+    exposure = rng.uniform(*look.exposure)
+    left = expose(view_left.radiance, rng, exposure, rng.uniform(0.97, 1.03), **sensor)
+    view_right = right = velodyne = None
+    if config.right_view:
+        view_right = render_view(
+            packed, eye, np.array([-rig.baseline, 0.0, 0.0]), config.intrinsics
+        )
+        right = expose(view_right.radiance, rng, exposure, rng.uniform(0.97, 1.03), **sensor)
+    if config.lidar and config.right_view:
         # W = C; X_cam0 = X_C - offset
         velodyne = simulate_sweep(packed, (eye, -np.asarray(rig.offset)), rng)
     return SynthFrame(

@@ -13,6 +13,10 @@ Vehicles take one of four roles, as in traffic (right-hand driving):
 - ``ahead``: in the ego lane, 8-45 m ahead, heading along the road;
 - ``oncoming``: in the oncoming lane, heading against the road.
 
+Beyond traffic, for training data only (``free_probability > 0``; the benchmark's layouts have
+none): a ``free`` role puts a vehicle anywhere across the road at any heading (uniform), as at
+junctions, driveways and turning traffic, so that every viewpoint occurs.
+
 Headings get a small jitter (2-3 degrees), lateral positions 0.1-0.25 m. Placements keep ground
 footprints 0.3 m apart, the vehicle centre 4-45 m from the camera, every corner at least 1 m in
 front of the camera, and at least part of the footprint inside the horizontal field of view.
@@ -115,10 +119,17 @@ def place_vehicles(
     min_distance: float = 4.0,
     max_distance: float = 45.0,
     attempts: int = 400,
+    free_probability: float = 0.0,
+    max_along: float = 45.0,
 ) -> list[Placement]:
     """Samples up to ``n_vehicles`` non-overlapping placements (fewer if space runs out).
 
+    The defaults draw exactly the street layouts of the benchmark (no extra random draws).
+
     Args:
+      free_probability: share of attempts that use the ``free`` role (any heading, anywhere on
+        the road); 0 draws no extra random number.
+      max_along: largest distance along the road of a placement (metres).
       dimensions: (length, width, height) of each available model.
       half_fov: half the horizontal field of view (radians), for the visibility requirement.
     """
@@ -135,18 +146,23 @@ def place_vehicles(
         model = int(rng.integers(len(dimensions)))
         length, width, _height = dimensions[model]
         role = roles[int(rng.choice(len(roles), p=weights))]
-        if role == "parked_right":
+        if free_probability > 0 and rng.random() < free_probability:
+            role = "free"
+        if role == "free":
+            r = rng.uniform(street.kerb_right + 0.5 * width, street.kerb_left - 0.5 * width)
+            heading, s = rng.uniform(-np.pi, np.pi), rng.uniform(2.0, max_along)
+        elif role == "parked_right":
             r = street.kerb_right + street.parking_right / 2 + rng.normal(0, 0.1)
-            heading, s = rng.normal(0, np.deg2rad(3)), rng.uniform(2.0, 45.0)
+            heading, s = rng.normal(0, np.deg2rad(3)), rng.uniform(2.0, max_along)
         elif role == "parked_left":
             r = street.kerb_left - street.parking_left / 2 + rng.normal(0, 0.1)
-            heading, s = np.pi + rng.normal(0, np.deg2rad(3)), rng.uniform(2.0, 45.0)
+            heading, s = np.pi + rng.normal(0, np.deg2rad(3)), rng.uniform(2.0, max_along)
         elif role == "ahead":
             r = rng.normal(0, 0.2)
-            heading, s = rng.normal(0, np.deg2rad(2)), rng.uniform(8.0, 45.0)
+            heading, s = rng.normal(0, np.deg2rad(2)), rng.uniform(8.0, max_along)
         else:
             r = lane + rng.normal(0, 0.25)
-            heading, s = np.pi + rng.normal(0, np.deg2rad(2)), rng.uniform(5.0, 45.0)
+            heading, s = np.pi + rng.normal(0, np.deg2rad(2)), rng.uniform(5.0, max_along)
         translation = street.to_ground(s, r)
         heading = float(heading + street.psi)
         distance = float(np.hypot(*translation))

@@ -1,0 +1,256 @@
+"""CNN training crops cut from whole rendered street scenes, boxed as KITTI labels box cars.
+
+The crops of :mod:`vehrecon_jax.cnn.training_data` show the shape model's surface alone, boxed
+at the extent of the projected vehicle; the method sees something else: crops of real surfaces in
+street scenes, boxed at the visible silhouette by a detector or a label. A network trained on the
+former loses most of its viewpoint accuracy on the latter (``docs/results.md``). This module
+makes training data in the domain of use:
+
+1. A frame by :func:`vehrecon_jax.synth.frame.make_frame` (the scene renderer of the benchmark:
+   street, kerbs, buildings, trees, parked rows and traffic) from the **CAD triangles** of a
+   mesh library (the learning part of the split; never the held-out part), left view only, with
+   vehicles 4-60 m away, a share of them at any heading (the layout's ``free`` role) so that
+   every viewpoint occurs, and the appearance randomised (:data:`~vehrecon_jax.synth.frame.
+   TRAINING_LOOK`: paint colours of any hue, glass and light brightness, sun elevation and
+   direction, ambient light, sky, exposure, gamma, blur, noise), plus JPEG re-compression of the
+   whole frame with probability ``jpeg_probability``.
+2. For every vehicle that KITTI would label (at least ``min_visible_pixels`` visible pixels,
+   occlusion level at most ``max_occlusion_level``): the box of its visible instance mask (the
+   label box of :mod:`vehrecon_jax.synth.labels`, pixel centres, exactly what the ``labels``
+   detector hands the CNN), truncated cars included; the crop is the bilinear resize of that box
+   (:func:`~vehrecon_jax.cnn.crops.crop_and_resize`).
+3. Targets: the registered keypoints of the mesh (:func:`vehrecon_jax.synth.vehicles.
+   registered_keypoints_function`) placed with the vehicle, projected into the crop; visible where
+   the frame's z-buffer shows them (other vehicles and the scene occlude) and inside the box;
+   wireframe-side maps from the visible pieces of the edges (:func:`~vehrecon_jax.cnn.
+   training_data.side_maps`); the viewpoint ``vartheta`` of the true state
+   (:func:`~vehrecon_jax.geometry.viewpoint.viewpoint_azimuth`); the type index of the mesh's
+   type among the network's types.
+
+Frame ``i`` draws from ``np.random.default_rng([seed, i])`` alone, so a data set is a pure
+function of (mesh library, seed, settings, frame range) and can be extended or rendered in
+parallel in any order. Crops are stored in shards of ``frames_per_shard`` frames
+(``shard_00000.npz``, written atomically), so a run that is stopped loses at most one shard per
+worker and ``--resume`` renders only the missing shards.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from vehrecon_jax.cnn.crops import crop_and_resize, image_to_crop, pixel_range_box
+from vehrecon_jax.cnn.training_data import _visible, side_maps
+from vehrecon_jax.render.rasterizer import project_points
+from vehrecon_jax.shape import topology as topo
+
+#: Array names of a shard (the batch layout of :mod:`vehrecon_jax.cnn.augment` plus extras).
+SHARD_KEYS = (
+    "images",
+    "wireframe",
+    "keypoints",
+    "keypoint_visible",
+    "viewpoint",
+    "type",
+    "box_wh",
+    "distance_m",
+    "truncation",
+    "occlusion_level",
+    "frame",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneCropSettings:
+    """How scene crops are made (recorded in the data set's ``manifest.json``).
+
+    Attributes:
+      crop_size: S of the S x S crops (the network's input size).
+      min_vehicles, max_vehicles: vehicles placed per frame (uniform; fewer when space runs out).
+      min_distance_m, max_distance_m: distance of a vehicle's centre from the camera.
+      free_heading_probability: share of placements at any heading anywhere on the road.
+      min_visible_pixels: a vehicle with fewer visible pixels gives no crop (the synth labels'
+        rule for a label row).
+      min_box_height_px: smallest label box height that gives a crop.
+      max_occlusion_level: KITTI occlusion level 0-3; more occluded vehicles give no crop.
+      jpeg_probability, jpeg_quality: JPEG re-compression of the frame before cropping.
+      keypoint_sigma, wireframe_sigma: target blob and line widths, fractions of S (the values
+        the CNN config's ``keypoint_sigma`` / ``wireframe_sigma`` name).
+      randomise: use :data:`~vehrecon_jax.synth.frame.TRAINING_LOOK` (else the benchmark's look).
+    """
+
+    crop_size: int = 64
+    min_vehicles: int = 3
+    max_vehicles: int = 10
+    min_distance_m: float = 4.0
+    max_distance_m: float = 60.0
+    free_heading_probability: float = 0.35
+    min_visible_pixels: int = 20
+    min_box_height_px: float = 10.0
+    max_occlusion_level: int = 2
+    jpeg_probability: float = 0.5
+    jpeg_quality: tuple[int, int] = (30, 95)
+    keypoint_sigma: float = 0.02
+    wireframe_sigma: float = 0.012
+    randomise: bool = True
+
+    def synth_config(self):
+        from vehrecon_jax.synth.frame import SynthConfig
+
+        return SynthConfig(
+            min_vehicles=self.min_vehicles,
+            max_vehicles=self.max_vehicles,
+            min_distance=self.min_distance_m,
+            max_distance=self.max_distance_m,
+            max_along_m=self.max_distance_m,
+            free_heading_probability=self.free_heading_probability,
+            lidar=False,
+            right_view=False,
+        )
+
+
+def jpeg_roundtrip(image: np.ndarray, quality: int) -> np.ndarray:
+    """(H, W, 3) uint8 RGB through a JPEG encoder and decoder at ``quality``."""
+    ok, encoded = cv2.imencode(
+        ".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
+    )
+    if not ok:
+        raise RuntimeError("JPEG encoding failed")
+    return cv2.cvtColor(cv2.imdecode(encoded, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+
+def frame_crops(
+    index: int,
+    seed: int,
+    library,
+    keypoints_of,
+    type_names,
+    settings: SceneCropSettings = SceneCropSettings(),
+) -> list[dict]:
+    """The crops of frame ``index`` (one dict per labelled vehicle, keys of :data:`SHARD_KEYS`).
+
+    Args:
+      library: list of :class:`~vehrecon_jax.synth.vehicles.VehicleModel` (CAD meshes).
+      keypoints_of: VehicleModel -> (K, 3) registered keypoints in V.
+      type_names: the network's type classes; every mesh's ``fine_type`` must be among them.
+    """
+    from vehrecon_jax.geometry.viewpoint import viewpoint_azimuth_numpy
+    from vehrecon_jax.synth.frame import TRAINING_LOOK, FrameLook, make_frame
+    from vehrecon_jax.synth.frame import vehicle_vertices_in_camera as to_camera
+    from vehrecon_jax.synth.labels import frame_labels
+
+    rng = np.random.default_rng([seed, index])
+    config = settings.synth_config()
+    look = TRAINING_LOOK if settings.randomise else FrameLook()
+    frame = make_frame(rng, library, config, look)
+    image = frame.left
+    if settings.jpeg_probability > 0 and rng.random() < settings.jpeg_probability:
+        image = jpeg_roundtrip(image, int(rng.integers(*settings.jpeg_quality, endpoint=True)))
+    intrinsics = config.intrinsics
+    _, records = frame_labels(frame, intrinsics, settings.min_visible_pixels)
+    depth = frame.view_left.depth
+    size = settings.crop_size
+    crops = []
+    for vehicle, (vis, row, _location, _ry, _alpha) in zip(frame.vehicles, records, strict=True):
+        if row is None or vis.bbox is None or vis.occlusion_level > settings.max_occlusion_level:
+            continue
+        b = [int(x) for x in vis.bbox]
+        if b[3] + 1 - b[1] < settings.min_box_height_px:
+            continue
+        box = pixel_range_box(b[0], b[1], b[2] + 1, b[3] + 1)
+        keypoints_v = np.asarray(keypoints_of(vehicle.model), dtype=np.float64)
+        keypoints_c = to_camera(frame.ground, vehicle.placement, keypoints_v)
+        appearance_c = keypoints_c[topo.APPEARANCE]
+        uv = project_points(appearance_c, intrinsics)
+        in_box = (
+            (uv[:, 0] >= box[0]) & (uv[:, 0] <= box[2]) & (uv[:, 1] >= box[1]) & (uv[:, 1] <= box[3])
+        )
+        visible = _visible(appearance_c, uv, depth) & in_box
+        wire = side_maps(
+            keypoints_v, keypoints_c, intrinsics, depth, box, size, settings.wireframe_sigma
+        )
+        translation = np.asarray(vehicle.placement.translation, dtype=np.float64)
+        crops.append(
+            {
+                "images": crop_and_resize(image, box, size),
+                "wireframe": np.round(wire * 255).astype(np.uint8),
+                "keypoints": ((image_to_crop(uv, box, size) + 0.5) / size).astype(np.float32),
+                "keypoint_visible": visible,
+                "viewpoint": (translation, float(vehicle.placement.heading)),
+                "type": np.int32(list(type_names).index(vehicle.model.fine_type)),
+                "box_wh": np.array([box[2] - box[0], box[3] - box[1]], dtype=np.float32),
+                "distance_m": np.float32(np.hypot(*translation)),
+                "truncation": np.float32(vis.truncation),
+                "occlusion_level": np.int8(vis.occlusion_level),
+                "frame": np.int32(index),
+            }
+        )
+    for crop in crops:
+        crop["viewpoint"] = np.float32(viewpoint_azimuth_numpy(*crop["viewpoint"]))
+    return crops
+
+
+def stack_crops(crops: list[dict], size: int) -> dict[str, np.ndarray]:
+    """The crops of a shard as stacked arrays (empty arrays of the right shapes when none)."""
+    if not crops:
+        n_kp = len(topo.APPEARANCE)
+        return {
+            "images": np.zeros((0, size, size, 3), np.uint8),
+            "wireframe": np.zeros((0, size, size, 4), np.uint8),
+            "keypoints": np.zeros((0, n_kp, 2), np.float32),
+            "keypoint_visible": np.zeros((0, n_kp), bool),
+            "viewpoint": np.zeros(0, np.float32),
+            "type": np.zeros(0, np.int32),
+            "box_wh": np.zeros((0, 2), np.float32),
+            "distance_m": np.zeros(0, np.float32),
+            "truncation": np.zeros(0, np.float32),
+            "occlusion_level": np.zeros(0, np.int8),
+            "frame": np.zeros(0, np.int32),
+        }
+    return {key: np.stack([c[key] for c in crops]) for key in SHARD_KEYS}
+
+
+def shard_path(folder: Path, shard: int) -> Path:
+    return Path(folder) / f"shard_{shard:05d}.npz"
+
+
+def write_shard(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    from vehrecon_jax.data.atomic import atomic_open
+
+    with atomic_open(path, "wb") as handle:
+        np.savez(handle, **arrays)
+
+
+def load_shards(folder: Path, limit: int | None = None) -> dict[str, np.ndarray]:
+    """Every shard of a scene-crop folder, concatenated (in shard order); ``limit`` crops at most.
+
+    Raises:
+      InputError: the folder has no manifest or no shard, or a shard lacks an array.
+    """
+    from vehrecon_jax.errors import InputError
+
+    folder = Path(folder)
+    if not (folder / "manifest.json").is_file():
+        raise InputError(folder, "no manifest.json: not a folder written by `vehrecon scene-crops`")
+    paths = sorted(folder.glob("shard_*.npz"))
+    if not paths:
+        raise InputError(folder, "no shard_*.npz: render crops first (`vehrecon scene-crops`)")
+    parts = []
+    for path in paths:
+        with np.load(path) as data:
+            missing = [k for k in SHARD_KEYS if k not in data.files]
+            if missing:
+                raise InputError(path, f"shard lacks the arrays {missing}")
+            parts.append({k: data[k] for k in SHARD_KEYS})
+    out = {k: np.concatenate([p[k] for p in parts]) for k in SHARD_KEYS}
+    if limit is not None:
+        out = {k: v[:limit] for k, v in out.items()}
+    return out
+
+
+def read_manifest(folder: Path) -> dict:
+    return json.loads((Path(folder) / "manifest.json").read_text())
