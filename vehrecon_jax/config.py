@@ -169,6 +169,10 @@ class SMCConfig:
     # 0: the paper's n_b lowest particles as seeds. > 0 (beyond the paper): seeds at least this
     # far apart (Chebyshev, in units of the current half-widths), keeping distinct modes alive.
     seed_separation: float = 0.0
+    # True (beyond the paper): half the seeds from each heading hemisphere around the best
+    # particle, so the front/back-turned hypothesis stays alive to the last population and
+    # the energy, not the first populations' luck, picks between them. Needs an even n_seeds.
+    front_back_seeds: bool = False
     # Optional gradient refinement of the final seeds (beyond the paper; off by default).
     refine: bool = False
     refine_method: str = "adam"  # "adam" | "lbfgs" (both from optax)
@@ -192,6 +196,8 @@ class SMCConfig:
             raise ValueError("vehicle_batch_size must be >= 0 (0: all vehicles at once)")
         if self.n_seeds > self.n_particles:
             raise ValueError("n_seeds must not exceed n_particles")
+        if self.front_back_seeds and (self.n_seeds % 2 or self.seed_separation > 0):
+            raise ValueError("front_back_seeds needs an even n_seeds and seed_separation = 0")
         if self.n_particles % self.n_seeds:
             raise ValueError("n_particles must be a multiple of n_seeds (equal offspring per seed)")
         if not 0 < self.shrink <= 1:

@@ -15,6 +15,7 @@ from vehrecon_jax.config import SMCConfig
 from vehrecon_jax.inference.smc import (
     draw_offspring,
     energy_evaluations,
+    front_back_seeds,
     init,
     interval_half_widths,
     run_smc,
@@ -257,6 +258,59 @@ def test_seeds_keep_both_modes_of_a_front_back_ambiguity_alive():
     paper, separated = alive(), alive(seed_separation=1.0)
     assert np.all(paper[:3] >= 0.8), paper
     assert np.all(separated >= 0.9), separated
+
+
+def broad_and_narrow(state, obs):
+    """A wide shallow heading well at theta* + pi (minimum 0) and a narrow deep one at theta*
+    (minimum -2): the early populations find the wide one first, the energy prefers the other."""
+    t, heading, shape = obs
+    d = state.heading - heading
+    heading_term = jnp.minimum((1 + jnp.cos(d)) / 0.5**2, (1 - jnp.cos(d)) / 0.1**2 - 2.0)
+    return (
+        jnp.sum((state.translation - t) ** 2) / 0.1**2
+        + heading_term
+        + jnp.sum((state.shape - shape) ** 2) / 0.5**2
+    )
+
+
+def test_front_back_seeds_take_half_from_each_heading_hemisphere():
+    """Hand-made population: the best heads 0.1; hemisphere of the best = |dtheta| < pi/2."""
+    heading = jnp.array([0.1, 3.0, 0.5, -3.0, 1.5, 2.0, -1.0])
+    energies = jnp.array([0.0, 1.0, 0.2, 0.5, 3.0, 0.1, 0.3])
+    particles = VehicleState(jnp.zeros((7, 2)), heading, jnp.zeros((7, 3)))
+    seeds, seed_energies = front_back_seeds(particles, energies, 4)
+    # same side as 0.1: 0.1 (0.0), 0.5 (0.2), -1.0 (0.3), 1.5 (3.0); turned: 2.0 (0.1),
+    # -3.0 (0.5), 3.0 (1.0)
+    np.testing.assert_array_equal(np.asarray(seeds.heading), np.float32([0.1, 0.5, 2.0, -3.0]))
+    np.testing.assert_array_equal(np.asarray(seed_energies), np.float32([0.0, 0.2, 0.1, 0.5]))
+    plain, _ = select_seeds(particles, energies, 4)
+    np.testing.assert_array_equal(np.asarray(plain.heading), np.float32([0.1, 2.0, 0.5, -1.0]))
+
+
+def test_front_back_seeds_keep_both_modes_and_let_the_energy_choose():
+    """Beyond the paper (``front_back_seeds``). Measured over these 20 keys: on the two equally
+    deep modes both stay among the seeds in every iteration of every run (paper: 0.4 of the runs
+    at the last iteration); on broad-and-narrow the deeper narrow mode is the result in 0.95 of
+    the runs (paper 0.25, seed_separation = 1: 0.8). The price on the unimodal bowl: median final
+    energy 2.9 instead of 2.0 (half the seeds refine the other hemisphere)."""
+    keys = jax.random.split(jax.random.key(1), 20)
+    config = dataclasses.replace(CONFIG, front_back_seeds=True)
+    _, trace = run_many(keys, start(0.0), front_back, OBS, config)
+    h = np.asarray(trace.seeds.heading)
+    near_a = heading_error(h, TARGET_HEADING) < 0.6
+    near_b = heading_error(h, TARGET_HEADING + np.pi) < 0.6
+    assert np.all(near_a.any(-1) & near_b.any(-1))
+    found = {}
+    for name, cfg in (("paper", CONFIG), ("front_back", config)):
+        final, _ = run_many(keys, start(0.0), broad_and_narrow, OBS, cfg)
+        heading = np.asarray(final.population_best_particle.heading)
+        found[name] = np.mean(heading_error(heading, TARGET_HEADING) < 0.3)
+    assert found["front_back"] >= 0.9 and found["paper"] <= 0.5, found
+
+
+def test_front_back_seeds_need_an_even_seed_count():
+    with pytest.raises(ValueError, match="even"):
+        SMCConfig(n_particles=200, n_seeds=5, front_back_seeds=True)
 
 
 def test_separated_seeds_take_both_clusters_then_fill_with_the_lowest():

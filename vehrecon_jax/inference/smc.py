@@ -30,6 +30,12 @@ away from the seeds chosen so far). Measured on a front/back-ambiguous energy: t
 selection keeps both modes among the seeds to the last iteration in about half of the runs,
 separation 1 in all (``tests/inference/test_smc.py``). Off by default.
 
+Also beyond the paper, ``SMCConfig.front_back_seeds`` keeps both front/back hypotheses alive
+inside the sampler (:func:`front_back_seeds`): each iteration takes half of its seeds from the
+particles heading within 90 degrees of the population's best and half from the others, so the
+hypothesis turned by about 180 degrees is refined as long as the leading one and the last
+population's lowest energy decides between them. Off by default.
+
 Also beyond the paper, the same budget can be spent on a longer schedule
 (``config.LONG_SCHEDULE``: n_p = 100, n_it = 20, 2,100 evaluations;
 ``experiments/configs/schedules/long.toml``): the last population is then drawn within
@@ -232,6 +238,25 @@ def separated_seeds(
     return _take(particles, chosen), energies[chosen]
 
 
+def front_back_seeds(particles: VehicleState, energies, n_seeds: int):
+    """Seeds from both heading hemispheres (beyond the paper; ``SMCConfig.front_back_seeds``).
+
+    With ``theta*`` the heading of the lowest-energy particle, the particles with
+    ``|wrap(theta - theta*)| < pi/2`` form one hypothesis and the rest the other (the vehicle
+    turned front to back); the ``n_seeds / 2`` lowest-energy particles of each become seeds,
+    lowest first within each half (the leading hypothesis's half first). A hemisphere with fewer
+    particles than places fills them with its members of infinite energy, i.e. others of the
+    population, as :func:`select_seeds` would. Returns the seeds and their true energies.
+    """
+    half = n_seeds // 2
+    lead = particles.heading[jnp.argmin(energies)]
+    same = jnp.abs(wrap_heading(particles.heading - lead)) < jnp.pi / 2
+    _, first = lax.top_k(-jnp.where(same, energies, jnp.inf), half)
+    _, second = lax.top_k(-jnp.where(same, jnp.inf, energies), half)
+    index = jnp.concatenate([first, second])
+    return _take(particles, index), energies[index]
+
+
 def _take(particles: VehicleState, index) -> VehicleState:
     return jax.tree_util.tree_map(lambda x: x[index], particles)
 
@@ -303,6 +328,8 @@ def _step_from_noise(unit, state: SMCState, energy: Energy, config: SMCConfig):
             state.half_widths,
             config.seed_separation,
         )
+    elif config.front_back_seeds:
+        seeds, seed_energies = front_back_seeds(state.particles, state.energies, config.n_seeds)
     else:
         seeds, seed_energies = select_seeds(state.particles, state.energies, config.n_seeds)
     iteration = state.iteration + 1
