@@ -136,9 +136,9 @@ def test_type_order_matches_the_shape_models_types_by_name(predictor):
     assert predictor.type_names == tuple("abcdefg")  # the original is unchanged
     _, _, types = mapped.run_crops(crops)
     known = raw[:, [6, 0, 2]]
-    expected = np.stack(
-        [known[:, 0], np.zeros(3), known[:, 1], known[:, 2]], axis=1
-    ) / known.sum(axis=1, keepdims=True)
+    expected = np.stack([known[:, 0], np.zeros(3), known[:, 1], known[:, 2]], axis=1) / known.sum(
+        axis=1, keepdims=True
+    )
     np.testing.assert_allclose(types, expected, rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(types.sum(axis=1), 1.0, atol=1e-6)
     assert predictor.with_type_order(tuple("abcdefg")) is predictor

@@ -21,7 +21,9 @@ makes training data in the domain of use:
    (:func:`~vehrecon_jax.cnn.crops.crop_and_resize`).
 3. Targets: the registered keypoints of the mesh (:func:`vehrecon_jax.synth.vehicles.
    registered_keypoints_function`) placed with the vehicle, projected into the crop; visible where
-   the frame's z-buffer shows them (other vehicles and the scene occlude) and inside the box;
+   the frame's z-buffer at their own pixel shows them (other vehicles, the scene and the
+   vehicle's own near side occlude; a 3x3 neighbourhood, as the crop renderer uses, would mark
+   12 % of the far-side keypoints that project onto a silhouette visible) and inside the box;
    wireframe-side maps from the visible pieces of the edges (:func:`~vehrecon_jax.cnn.
    training_data.side_maps`); the viewpoint ``vartheta`` of the true state
    (:func:`~vehrecon_jax.geometry.viewpoint.viewpoint_azimuth`); the type index of the mesh's
@@ -167,11 +169,21 @@ def frame_crops(
         appearance_c = keypoints_c[topo.APPEARANCE]
         uv = project_points(appearance_c, intrinsics)
         in_box = (
-            (uv[:, 0] >= box[0]) & (uv[:, 0] <= box[2]) & (uv[:, 1] >= box[1]) & (uv[:, 1] <= box[3])
+            (uv[:, 0] >= box[0])
+            & (uv[:, 0] <= box[2])
+            & (uv[:, 1] >= box[1])
+            & (uv[:, 1] <= box[3])
         )
-        visible = _visible(appearance_c, uv, depth) & in_box
+        visible = _visible(appearance_c, uv, depth, neighbourhood=0) & in_box
         wire = side_maps(
-            keypoints_v, keypoints_c, intrinsics, depth, box, size, settings.wireframe_sigma
+            keypoints_v,
+            keypoints_c,
+            intrinsics,
+            depth,
+            box,
+            size,
+            settings.wireframe_sigma,
+            neighbourhood=0,
         )
         translation = np.asarray(vehicle.placement.translation, dtype=np.float64)
         crops.append(

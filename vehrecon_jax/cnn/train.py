@@ -15,7 +15,13 @@ Loss (the paper refers to Coenen et al. 2019 for it; our choice):
     L_T = CE(Pi_T, tau)
 
 with ``y`` the keypoint blobs and wireframe maps of :mod:`vehrecon_jax.cnn.targets` and
-``w_+ = heatmap_pos_weight`` countering the sparsity of the positives. Unlike the paper, which
+``w_+ = heatmap_pos_weight`` countering the sparsity of the positives.
+
+Crops that carry only some labels (real KITTI crops, :mod:`vehrecon_jax.cnn.kitti_crops`) come
+with two optional batch fields: ``heatmap_weight`` (B,), the per-crop weight of L_H (0: no
+keypoint targets; L_H is then the weighted mean over crops), and ``type_mask`` (B, T), the set of
+types the label allows, with ``L_T = -log sum_{t in set} Pi_T(t)`` (the cross-entropy for a
+one-type set). Without them every crop has full targets, as before. Unlike the paper, which
 trains the type branch separately on another data set, all branches are trained jointly here,
 because the rendered crops carry every label.
 
@@ -107,15 +113,25 @@ def losses(outputs, batch: dict, arch: Architecture, cfg) -> dict:
     size = outputs.heatmap_logits.shape[1]
     target = heatmap_targets(batch, size, cfg)
     bce = optax.sigmoid_binary_cross_entropy(outputs.heatmap_logits, target)
-    heat = jnp.mean((1.0 + cfg.heatmap_pos_weight * target) * bce)
+    per_crop = jnp.mean((1.0 + cfg.heatmap_pos_weight * target) * bce, axis=(1, 2, 3))
+    if "heatmap_weight" in batch:
+        weight = batch["heatmap_weight"].astype(per_crop.dtype)
+        heat = jnp.sum(weight * per_crop) / jnp.maximum(jnp.sum(weight), 1.0)
+    else:
+        heat = jnp.mean(per_crop)
     view = 0.0
     for logits, n in zip(outputs.viewpoint_level_logits, arch.viewpoint_levels, strict=False):
         labels = viewpoint_bin(batch["viewpoint"], n)
         view = view + jnp.mean(optax.softmax_cross_entropy_with_integer_labels(logits, labels))
     view = view / len(arch.viewpoint_levels)
-    typ = jnp.mean(
-        optax.softmax_cross_entropy_with_integer_labels(outputs.type_logits, batch["type"])
-    )
+    if "type_mask" in batch:  # -log of the probability of the label's set of types
+        logits = outputs.type_logits
+        in_set = jnp.where(batch["type_mask"], logits, -jnp.inf)
+        typ = jnp.mean(jax.nn.logsumexp(logits, axis=-1) - jax.nn.logsumexp(in_set, axis=-1))
+    else:
+        typ = jnp.mean(
+            optax.softmax_cross_entropy_with_integer_labels(outputs.type_logits, batch["type"])
+        )
     total = cfg.heatmap_loss_weight * heat + view + typ
     return {"loss": total, "heatmap": heat, "viewpoint": view, "type": typ}
 

@@ -133,14 +133,17 @@ class Sample:
     box_wh: np.ndarray  # (2,) box size in rendered pixels
 
 
-def _visible(points_c, uv, depth, tolerance_m=0.1):
-    """Z-buffer visibility of camera-frame points at projected ``uv`` (3x3 neighbourhood)."""
+def _visible(points_c, uv, depth, tolerance_m=0.1, neighbourhood: int = 1):
+    """Z-buffer visibility of camera-frame points at projected ``uv``: no farther than
+    ``tolerance_m + 1 %`` behind the rendered surface at their pixel or, with ``neighbourhood``
+    1, at one of its 8 neighbours (0: the pixel alone)."""
     h, w = depth.shape
     col = np.round(uv[:, 0]).astype(int)
     row = np.round(uv[:, 1]).astype(int)
     best = np.full(len(points_c), -np.inf)
-    for dr in (-1, 0, 1):
-        for dc in (-1, 0, 1):
+    steps = range(-neighbourhood, neighbourhood + 1)
+    for dr in steps:
+        for dc in steps:
             r, c = np.clip(row + dr, 0, h - 1), np.clip(col + dc, 0, w - 1)
             best = np.maximum(best, depth[r, c])
     z = points_c[:, 2]
@@ -148,12 +151,14 @@ def _visible(points_c, uv, depth, tolerance_m=0.1):
     return inside & (z <= best + tolerance_m + 0.01 * z)
 
 
-def side_maps(keypoints_v, keypoints_c, intrinsics, depth, box, size: int, sigma: float):
+def side_maps(
+    keypoints_v, keypoints_c, intrinsics, depth, box, size: int, sigma: float, neighbourhood=1
+):
     """(S, S, 4) float32 wireframe-side targets of one vehicle in the crop of ``box``.
 
     For each side (front, back, left, right; ``topology.edge_sides`` of this vehicle) the visible
     pieces of its edges: points every pixel along each edge, kept where the z-buffer ``depth``
-    shows them (:func:`_visible`), drawn as polylines blurred by ``sigma`` (fraction of S).
+    shows them (:func:`_visible` with ``neighbourhood``), drawn as polylines blurred by ``sigma`` (fraction of S).
     ``keypoints_c``: the vehicle's keypoints in the camera frame of ``intrinsics``.
     """
     sides = topo.edge_sides(keypoints_v)
@@ -171,7 +176,7 @@ def side_maps(keypoints_v, keypoints_c, intrinsics, depth, box, size: int, sigma
         t = ((np.arange(len(edge_of)) - first[edge_of]) / (counts[edge_of] - 1))[:, None]
         pts = pa[edge_of] + t * (pb[edge_of] - pa[edge_of])
         puv = project_points(pts, intrinsics)
-        vis = _visible(pts, puv, depth)
+        vis = _visible(pts, puv, depth, neighbourhood=neighbourhood)
         xy = image_to_crop(puv, box, size)
         # runs of consecutive visible points of one edge are the drawn polylines
         starts = vis & ~np.r_[False, vis[:-1] & (edge_of[1:] == edge_of[:-1])]

@@ -160,7 +160,8 @@ def run(args: argparse.Namespace) -> int:
     if manifest_path.is_file():
         old = json.loads(manifest_path.read_text())
         keys = ("seed", "frames_per_shard", "settings", "type_names", "cad_models")
-        changed = [k for k in keys if old.get(k) != manifest[k]]
+        # compared as JSON reads them back (tuples become lists)
+        changed = [k for k in keys if old.get(k) != json.loads(json.dumps(manifest[k]))]
         if not args.resume:
             raise InputError(out, "holds a data set already: --resume to extend it, or a new --out")
         if changed:
@@ -168,9 +169,7 @@ def run(args: argparse.Namespace) -> int:
     atomic_write_text(manifest_path, json.dumps(manifest, indent=1) + "\n")
 
     per = args.frames_per_shard
-    tasks = [
-        (k, k * per, min((k + 1) * per, args.frames)) for k in range(-(-args.frames // per))
-    ]
+    tasks = [(k, k * per, min((k + 1) * per, args.frames)) for k in range(-(-args.frames // per))]
     todo = [t for t in tasks if not shard_path(out, t[0]).is_file()]
     log.info("%d shards, %d to render (%d frames each)", len(tasks), len(todo), per)
     started = time.perf_counter()

@@ -20,6 +20,13 @@ folders must come from the learning part of the split (for DIR2 another seed, so
 frames are not training frames): the validation loss picks the ``best/`` weights and drives the
 learning-rate schedule, so a held-out folder there would select on the benchmark.
 
+``--kitti ROOT`` adds the labelled vehicles of a KITTI-layout root (``label_2``: Car, Van,
+Truck) to the training crops (:mod:`vehrecon_jax.cnn.kitti_crops`): they train the viewpoint
+branch (from alpha) and the type branch (Van -> van, Truck -> truck, Car -> any car type), not
+the keypoint branch, which the rendered crops keep training. Validation stays on rendered crops.
+``--kitti-repeat K`` counts each KITTI crop K times per epoch (a few real crops beside tens of
+thousands of rendered ones).
+
 Every epoch is checkpointed; the same command continues a stopped run (``--no-resume`` starts
 afresh). ``OUT/learning_curve.png`` plots the history after each run.
 """
@@ -69,6 +76,12 @@ def register(subparsers) -> None:
         "--crops", type=Path, help="train on the scene crops of this folder (vehrecon scene-crops)"
     )
     parser.add_argument("--val-crops", type=Path, help="validate on the scene crops of this folder")
+    parser.add_argument(
+        "--kitti", type=Path, help="also train viewpoint and type on this labelled KITTI root"
+    )
+    parser.add_argument(
+        "--kitti-repeat", type=int, default=1, help="times each KITTI crop counts per epoch"
+    )
     parser.add_argument("--no-resume", action="store_true", help="start afresh")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     parser.set_defaults(run=run)
@@ -202,6 +215,21 @@ def run(args: argparse.Namespace) -> int:
         cache = args.registrations or out / "cad_keypoints"
         vehicle_sets = _vehicle_sets(cfg, shape.type_names, args.cad, args.val_cad, cache)
         train, val = datasets(cfg, out, not args.quiet, vehicle_sets)
+    kitti_source = None
+    if args.kitti is not None:
+        from vehrecon_jax.cnn.kitti_crops import concatenate, kitti_crops, with_full_targets
+
+        if args.kitti_repeat < 1:
+            raise InputError("--kitti-repeat", f"must be >= 1, got {args.kitti_repeat}")
+        real = kitti_crops(args.kitti, shape.type_names, cfg.input_size, progress=not args.quiet)
+        keys = (*TRAINING_KEYS, "type_mask", "heatmap_weight")
+        train = concatenate(
+            [with_full_targets(train, len(shape.type_names))] + [real] * args.kitti_repeat, keys
+        )
+        kitti_source = (
+            f"{len(real['images'])} labelled vehicles of {args.kitti} (x{args.kitti_repeat})"
+        )
+        log.info("training with %s", kitti_source)
     meta = {
         "type_names": list(shape.type_names),
         "keypoint_names": [shape.keypoint_names[i] for i in appearance],
@@ -217,6 +245,7 @@ def run(args: argparse.Namespace) -> int:
             "n_train": int(len(train["images"])),
             "n_val": int(len(val["images"])),
             "train_vehicles": vehicle_sets[0][3],
+            "kitti": kitti_source,
             "val_vehicles": vehicle_sets[1][3],
             "train_template_seed": None if args.cad else cfg.train_template_seed,
             "val_template_seed": None if args.cad else cfg.val_template_seed,
@@ -251,7 +280,15 @@ def run(args: argparse.Namespace) -> int:
 
 
 #: The arrays of a scene-crop shard that training reads (the rest are per-crop records).
-TRAINING_KEYS = ("images", "wireframe", "keypoints", "keypoint_visible", "viewpoint", "type")
+TRAINING_KEYS = (
+    "images",
+    "wireframe",
+    "keypoints",
+    "keypoint_visible",
+    "viewpoint",
+    "type",
+    "box_wh",
+)
 
 
 def scene_crop_datasets(args, cfg, type_names):
@@ -283,7 +320,9 @@ def scene_crop_datasets(args, cfg, type_names):
             f"{len(arrays['images'])} scene crops of {folder} (seed {manifest.get('seed')}, "
             f"{manifest.get('frames')} frames, meshes {manifest.get('cad_models')})"
         )
-    if set(read_manifest(args.crops)["cad_models"]) != set(read_manifest(args.val_crops)["cad_models"]):
+    if set(read_manifest(args.crops)["cad_models"]) != set(
+        read_manifest(args.val_crops)["cad_models"]
+    ):
         log.warning("training and validation crops come from different mesh sets")
     if read_manifest(args.crops)["seed"] == read_manifest(args.val_crops)["seed"]:
         raise InputError("--val-crops", "has the training crops' seed: the same frames")

@@ -40,6 +40,19 @@ def rotation_y_from_alpha(alpha, location):
     return wrap_angle_np(alpha + np.arctan2(location[..., 0], location[..., 2]))
 
 
+def viewpoint_from_alpha(alpha) -> np.ndarray:
+    """The viewpoint ``vartheta`` (:mod:`vehrecon_jax.geometry.viewpoint`) of a KITTI observation
+    angle: ``vartheta = alpha - pi/2`` wrapped to [0, 2 pi).
+
+    For a level road ``rotation_y = -theta - pi/2`` and ``atan2(x, z) = -rho``, so
+    ``alpha = rotation_y - atan2(x, z) = rho - theta - pi/2`` and
+    ``vartheta = pi + rho - theta = alpha + 3 pi / 2``. Exact for a level camera at camera 0;
+    KITTI measures alpha from camera 0, 6 cm beside camera 2, and a tilted road adds its tilt
+    (both well below a degree beyond a few metres).
+    """
+    return np.mod(np.asarray(alpha, dtype=np.float64) - np.pi / 2, 2 * np.pi)
+
+
 def state_to_label_pose(frame: GroundFrame, rig: StereoRig, translation, theta):
     """(t, theta) in G -> (location in camera-0, rotation_y, alpha).
 

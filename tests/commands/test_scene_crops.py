@@ -1,0 +1,104 @@
+"""vehrecon scene-crops and train-cnn --crops / --kitti, end to end on box meshes."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from tests.commands.test_train_cnn import _cad_folder, _no_real_registration  # noqa: F401
+from vehrecon_jax.cli import main
+from vehrecon_jax.cnn.scene_crops import SHARD_KEYS, load_shards
+from vehrecon_jax.data.kitti import Label, write_image, write_labels
+
+# a small, fast data set: 32 px crops, 3 frames in shards of 2 frames
+COMMON = ["--frames", "3", "--frames-per-shard", "2", "--crop-size", "32", "--quiet"]
+
+
+@pytest.fixture
+def meshes(tmp_path):
+    cache = tmp_path / "registrations"
+    folder = tmp_path / "cad"
+    folder.mkdir()
+    for name, dims, kind in (
+        ("suv", (4.6, 1.9, 1.7), "SUV"),
+        ("sedan", (4.7, 1.8, 1.45), "sedan"),
+    ):
+        sub = _cad_folder(folder, name, dims, kind, cache)
+        assert sub.is_dir()
+    return folder, cache
+
+
+def _run(out, meshes, *extra):
+    folder, cache = meshes
+    args = ["scene-crops", "--cad", str(folder), "--out", str(out), "--registrations", str(cache)]
+    return main(args + COMMON + list(extra))
+
+
+def test_shards_do_not_depend_on_the_workers_and_resume_renders_only_missing_ones(tmp_path, meshes):
+    assert _run(tmp_path / "one", meshes, "--seed", "3") == 0
+    assert _run(tmp_path / "two", meshes, "--seed", "3", "--workers", "2") == 0
+    shards = sorted(p.name for p in (tmp_path / "one").glob("shard_*.npz"))
+    assert shards == ["shard_00000.npz", "shard_00001.npz"]
+    a, b = load_shards(tmp_path / "one"), load_shards(tmp_path / "two")
+    assert len(a["images"]) > 0 and set(a) == set(SHARD_KEYS)
+    for key in SHARD_KEYS:
+        np.testing.assert_array_equal(a[key], b[key])
+    manifest = json.loads((tmp_path / "one" / "manifest.json").read_text())
+    assert manifest["seed"] == 3 and manifest["cad_models"] == ["obj/sedan", "obj/suv"]
+    assert manifest["type_names"][:3] == ["compact", "sedan", "SUV"]
+    # a lost shard comes back identical with --resume; the other is not rewritten
+    (tmp_path / "one" / "shard_00001.npz").unlink()
+    kept = (tmp_path / "one" / "shard_00000.npz").stat().st_mtime_ns
+    assert _run(tmp_path / "one", meshes, "--seed", "3", "--resume") == 0
+    assert (tmp_path / "one" / "shard_00000.npz").stat().st_mtime_ns == kept
+    c = load_shards(tmp_path / "one")
+    np.testing.assert_array_equal(a["images"], c["images"])
+
+
+def test_an_existing_data_set_needs_resume_and_the_same_settings(tmp_path, meshes, capsys):
+    assert _run(tmp_path / "out", meshes, "--seed", "3") == 0
+    assert _run(tmp_path / "out", meshes, "--seed", "3") == 2
+    assert "--resume" in capsys.readouterr().err
+    assert _run(tmp_path / "out", meshes, "--seed", "4", "--resume") == 2
+    assert "seed" in capsys.readouterr().err
+
+
+def _kitti_root(tmp_path):
+    training = tmp_path / "kitti" / "training"
+    for name in ("image_2", "label_2"):
+        (training / name).mkdir(parents=True)
+    image = np.random.default_rng(0).integers(0, 255, (120, 300, 3), dtype=np.uint8)
+    write_image(training / "image_2" / "000000.png", image)
+    labels = [
+        Label("Car", 0.0, 0, -1.57, (40.0, 30.0, 140.0, 90.0), (1.5, 1.7, 4.2), (1, 1.6, 12), 0),
+        Label("Van", 0.0, 1, 0.4, (150.0, 20.0, 260.0, 100.0), (2, 1.9, 5), (3, 1.6, 14), 0),
+    ]
+    write_labels(training / "label_2" / "000000.txt", labels)
+    return tmp_path / "kitti"
+
+
+def test_train_cnn_on_scene_crops_with_kitti_labels(tmp_path, meshes):
+    assert _run(tmp_path / "train", meshes, "--seed", "0") == 0
+    assert _run(tmp_path / "val", meshes, "--seed", "1") == 0
+    out = tmp_path / "cnn"
+    args = ["train-cnn", "--out", str(out), "--crops", str(tmp_path / "train")]
+    args += ["--val-crops", str(tmp_path / "val"), "--kitti", str(_kitti_root(tmp_path))]
+    args += ["--kitti-repeat", "2", "--epochs", "1", "--batch-size", "2", "--input-size", "32"]
+    args += ["--quiet"]
+    assert main(args) == 0
+    meta = json.loads((out / "cnn.json").read_text())
+    data = meta["training_data"]
+    assert "scene crops" in data["source"] and "2 labelled vehicles" in data["kitti"]
+    n_scene = len(load_shards(tmp_path / "train")["images"])
+    assert data["n_train"] == n_scene + 4  # two KITTI crops, counted twice
+    assert (out / "learning_curve.png").stat().st_size > 1000
+
+
+def test_train_cnn_refuses_validation_crops_of_the_training_seed(tmp_path, meshes, capsys):
+    assert _run(tmp_path / "train", meshes, "--seed", "0") == 0
+    args = ["train-cnn", "--out", str(tmp_path / "cnn"), "--crops", str(tmp_path / "train")]
+    args += ["--val-crops", str(tmp_path / "train"), "--input-size", "32", "--quiet"]
+    assert main(args) == 2
+    assert "seed" in capsys.readouterr().err
