@@ -60,7 +60,8 @@ def kitti_crops(
 
     Returns the batch layout of :mod:`vehrecon_jax.cnn.augment` plus ``type_mask`` (N, T) and
     ``heatmap_weight`` (N,) = 0, with zero keypoint and wireframe targets; ``box_wh`` (N, 2) the
-    box sizes; ``frame`` (N,) the frame ids' indices. Raises InputError when the root has no ``label_2`` or no usable vehicle.
+    box sizes; ``frame`` (N,) the frame ids' indices. Raises InputError when the root has no
+    ``label_2`` or no usable vehicle.
     """
     from vehrecon_jax.data.kitti import KittiDataset
     from vehrecon_jax.geometry.label_pose import viewpoint_from_alpha

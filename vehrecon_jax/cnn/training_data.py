@@ -158,7 +158,8 @@ def side_maps(
 
     For each side (front, back, left, right; ``topology.edge_sides`` of this vehicle) the visible
     pieces of its edges: points every pixel along each edge, kept where the z-buffer ``depth``
-    shows them (:func:`_visible` with ``neighbourhood``), drawn as polylines blurred by ``sigma`` (fraction of S).
+    shows them (:func:`_visible` with ``neighbourhood``), drawn as polylines blurred by
+    ``sigma`` (fraction of S).
     ``keypoints_c``: the vehicle's keypoints in the camera frame of ``intrinsics``.
     """
     sides = topo.edge_sides(keypoints_v)
