@@ -102,3 +102,17 @@ def test_train_cnn_refuses_validation_crops_of_the_training_seed(tmp_path, meshe
     args += ["--val-crops", str(tmp_path / "train"), "--input-size", "32", "--quiet"]
     assert main(args) == 2
     assert "seed" in capsys.readouterr().err
+
+
+def test_train_cnn_init_weights_must_match_the_architecture(tmp_path, meshes, capsys):
+    from pathlib import Path
+
+    import vehrecon_jax
+
+    shipped = Path(vehrecon_jax.__file__).parent / "assets" / "cnn_narrow"  # 64 px
+    assert _run(tmp_path / "train", meshes, "--seed", "0") == 0
+    assert _run(tmp_path / "val", meshes, "--seed", "1") == 0
+    args = ["train-cnn", "--out", str(tmp_path / "cnn"), "--crops", str(tmp_path / "train")]
+    args += ["--val-crops", str(tmp_path / "val"), "--input-size", "32", "--quiet"]
+    assert main(args + ["--init-weights", str(shipped)]) == 2
+    assert "differs" in capsys.readouterr().err

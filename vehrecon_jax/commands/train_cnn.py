@@ -69,6 +69,12 @@ def register(subparsers) -> None:
         help="Keras .h5 or torchvision .pth VGG19 "
         "weights for the input branch (implies --width vgg19, frozen branch)",
     )
+    parser.add_argument(
+        "--init-weights",
+        type=Path,
+        help="start from these weights (same architecture, crop size and types), e.g. to "
+        "fine-tune shipped weights on new crops",
+    )
     parser.add_argument("--cad", type=Path, help="train on crops of the CAD meshes in this folder")
     parser.add_argument("--val-cad", type=Path, help="validate on the CAD meshes in this folder")
     parser.add_argument("--registrations", type=Path, help="CAD registration cache folder")
@@ -252,6 +258,21 @@ def run(args: argparse.Namespace) -> int:
         },
         "init_vgg19": str(args.init_vgg19) if args.init_vgg19 else None,
     }
+    if args.init_weights is not None:
+        if args.init_vgg19 is not None:
+            raise InputError("--init-weights", "give either --init-weights or --init-vgg19")
+        from vehrecon_jax.cnn.checkpoint import load_weights
+
+        init_arch, variables, init_meta = load_weights(args.init_weights)
+        if init_arch != arch or int(init_meta.get("input_size", 0)) != cfg.input_size:
+            raise InputError(
+                args.init_weights,
+                f"architecture {init_arch} at {init_meta.get('input_size')} px differs from "
+                f"this run's {arch} at {cfg.input_size} px",
+            )
+        if tuple(init_meta.get("type_names", ())) != tuple(shape.type_names):
+            raise InputError(args.init_weights, "types differ from the shape model's")
+        meta["init_weights"] = str(args.init_weights)
     trainer = Trainer(arch, cfg, mirror, cfg.input_size)
     limit = None if args.time_limit_min is None else 60.0 * args.time_limit_min
     result = fit(
