@@ -9,9 +9,13 @@ and the CNN is run on the crop. Reported, also per distance bin:
   (:func:`~vehrecon_jax.geometry.viewpoint.viewpoint_azimuth` of the true state): share within
   22.5 deg, share beyond 157.5 deg (front and back confused) and the median;
 - type: top-1 accuracy against the rendered mesh's type;
-- keypoints: for the appearance keypoints whose heatmap peak exceeds ``--peak`` (default 0.3),
-  the distance of the peak from the true projected keypoint, as a fraction of the box width
-  (median), and how many keypoints have such a peak at all;
+- keypoints: PCK@0.1, the share of the visible appearance keypoints whose heatmap maximum lies
+  within 0.1 of the larger box side of the true projected keypoint (the metric of
+  ``vehrecon eval-cnn``); visible = inside the box and no farther than 0.1 m + 1 % behind the
+  surface that the frame's ground-truth disparity (``disp_occ_0``) shows at its pixel (the
+  scene-crop rule, :mod:`vehrecon_jax.cnn.scene_crops`); and for the keypoints whose heatmap
+  peak exceeds ``--peak`` (default 0.3), the distance of the peak from the true projected
+  keypoint, as a fraction of the box width (median), and how many keypoints have such a peak;
 - box convention: the ratio of the label box to the box of the true projected keypoints (the
   ASM's surface spans its keypoints; the crop renderer that trains the CNN boxes that surface),
   width and height, medians over untruncated, unoccluded vehicles.
@@ -33,7 +37,7 @@ import numpy as np
 from vehrecon_jax.cnn.crops import crop_sample_grid, pixel_range_box
 from vehrecon_jax.cnn.infer import CNNPredictor
 from vehrecon_jax.data.atomic import atomic_write_text
-from vehrecon_jax.data.kitti import read_calib
+from vehrecon_jax.data.kitti import read_calib, read_disparity_png
 from vehrecon_jax.eval.pose import DISTANCE_BINS_M
 from vehrecon_jax.geometry.viewpoint import viewpoint_azimuth
 from vehrecon_jax.shape.topology import APPEARANCE
@@ -57,6 +61,18 @@ def peak_positions(heatmaps: np.ndarray, box) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([us[index % size], vs[index // size]], axis=1), flat.max(axis=0)
 
 
+def keypoint_visibility(points_c: np.ndarray, uv: np.ndarray, depth: np.ndarray, box) -> np.ndarray:
+    """(K,) bool: inside ``box`` and not behind the surface at the keypoint's own pixel."""
+    h, w = depth.shape
+    col, row = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
+    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    inside &= (uv[:, 0] >= box[0]) & (uv[:, 0] <= box[2]) & (uv[:, 1] >= box[1])
+    inside &= uv[:, 1] <= box[3]
+    surface = depth[np.clip(row, 0, h - 1), np.clip(col, 0, w - 1)]
+    z = points_c[:, 2]
+    return inside & (z <= surface + 0.1 + 0.01 * z)
+
+
 def vehicle_records(root: Path, cnn: CNNPredictor, peak: float) -> list[dict]:
     training = root / "training"
     folder = training / "vehicles"
@@ -70,6 +86,10 @@ def vehicle_records(root: Path, cnn: CNNPredictor, peak: float) -> list[dict]:
         if image is None:
             raise SystemExit(f"{training / 'image_2' / f'{frame}.png'}: cannot read")
         image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+        disparity = read_disparity_png(training / "disp_occ_0" / f"{frame}.png")
+        rig = calib.rig
+        with np.errstate(divide="ignore"):
+            depth = np.where(disparity > 0, rig.fx * rig.baseline / disparity, np.inf)
         for vehicle in json.loads(path.read_text())["vehicles"]:
             if vehicle["bbox_visible"] is None or vehicle["label_row"] is None:
                 continue
@@ -85,12 +105,18 @@ def vehicle_records(root: Path, cnn: CNNPredictor, peak: float) -> list[dict]:
             positions, maxima = peak_positions(heat[0][..., : len(APPEARANCE)], box)
             strong = maxima > peak
             width = box[2] - box[0]
+            visible = keypoint_visibility(
+                keypoints[APPEARANCE] + np.asarray(rig.offset), uv, depth, box
+            )
+            near = np.linalg.norm(positions - uv, axis=1) <= 0.1 * max(width, box[3] - box[1])
             record = {
                 "frame": frame,
                 "distance_m": float(np.hypot(*t)),
                 "viewpoint_error_deg": angular_error_deg(mode, truth),
                 "type_correct": cnn.type_names[int(np.argmax(types[0]))] == vehicle["type"],
                 "strong_peaks": int(strong.sum()),
+                "pck_correct": int(np.sum(near & visible)),
+                "pck_total": int(np.sum(visible)),
                 "peak_error_box": (
                     float(np.median(np.linalg.norm(positions[strong] - uv[strong], axis=1)) / width)
                     if strong.any()
@@ -121,6 +147,10 @@ def summary(records: list[dict]) -> dict:
         "viewpoint_front_back_pct": 100 * float(np.mean(errors > 157.5)),
         "viewpoint_median_error_deg": float(np.median(errors)),
         "type_top1_pct": 100 * float(np.mean([r["type_correct"] for r in records])),
+        "keypoint_pck_0_1_pct": 100
+        * sum(r["pck_correct"] for r in records)
+        / max(sum(r["pck_total"] for r in records), 1),
+        "visible_keypoints_per_vehicle_mean": float(np.mean([r["pck_total"] for r in records])),
         "vehicles_with_strong_peaks_pct": 100 * len(peaks) / len(records),
         "strong_peaks_per_vehicle_mean": float(np.mean([r["strong_peaks"] for r in records])),
         "peak_error_box_median": float(np.median(peaks)) if peaks else None,
