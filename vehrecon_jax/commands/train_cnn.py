@@ -188,7 +188,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = config.cnn
     shape = load_shape_model_from_config(config.shape)
     appearance = np.asarray(shape.appearance)
-    if args.cad is None and tuple(shape.type_names) != tuple(_template_type_names()):
+    templates = args.cad is None and args.crops is None and args.val_crops is None
+    if templates and tuple(shape.type_names) != tuple(_template_type_names()):
         raise InputError(
             args.config or "shape model",
             f"shape model types {shape.type_names} differ from the rendered "
