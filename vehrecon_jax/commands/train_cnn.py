@@ -254,8 +254,8 @@ def run(args: argparse.Namespace) -> int:
             "train_vehicles": vehicle_sets[0][3],
             "kitti": kitti_source,
             "val_vehicles": vehicle_sets[1][3],
-            "train_template_seed": None if args.cad else cfg.train_template_seed,
-            "val_template_seed": None if args.cad else cfg.val_template_seed,
+            "train_template_seed": None if not templates else cfg.train_template_seed,
+            "val_template_seed": None if not templates else cfg.val_template_seed,
         },
         "init_vgg19": str(args.init_vgg19) if args.init_vgg19 else None,
     }
