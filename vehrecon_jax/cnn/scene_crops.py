@@ -50,8 +50,8 @@ from vehrecon_jax.cnn.training_data import _visible, side_maps
 from vehrecon_jax.render.rasterizer import project_points
 from vehrecon_jax.shape import topology as topo
 
-#: Array names of a shard (the batch layout of :mod:`vehrecon_jax.cnn.augment` plus extras).
-SHARD_KEYS = (
+#: The arrays training reads (the batch layout of :mod:`vehrecon_jax.cnn.augment`, box sizes).
+TRAINING_KEYS = (
     "images",
     "wireframe",
     "keypoints",
@@ -59,11 +59,9 @@ SHARD_KEYS = (
     "viewpoint",
     "type",
     "box_wh",
-    "distance_m",
-    "truncation",
-    "occlusion_level",
-    "frame",
 )
+#: Array names of a shard: the training arrays and per-crop records.
+SHARD_KEYS = (*TRAINING_KEYS, "distance_m", "truncation", "occlusion_level", "frame")
 
 
 @dataclasses.dataclass(frozen=True)

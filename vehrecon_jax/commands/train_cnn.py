@@ -225,6 +225,7 @@ def run(args: argparse.Namespace) -> int:
     kitti_source = None
     if args.kitti is not None:
         from vehrecon_jax.cnn.kitti_crops import concatenate, kitti_crops, with_full_targets
+        from vehrecon_jax.cnn.scene_crops import TRAINING_KEYS
 
         if args.kitti_repeat < 1:
             raise InputError("--kitti-repeat", f"must be >= 1, got {args.kitti_repeat}")
@@ -301,21 +302,9 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-#: The arrays of a scene-crop shard that training reads (the rest are per-crop records).
-TRAINING_KEYS = (
-    "images",
-    "wireframe",
-    "keypoints",
-    "keypoint_visible",
-    "viewpoint",
-    "type",
-    "box_wh",
-)
-
-
 def scene_crop_datasets(args, cfg, type_names):
     """(train, val, provenance) from ``--crops`` / ``--val-crops`` folders of scene crops."""
-    from vehrecon_jax.cnn.scene_crops import load_shards, read_manifest
+    from vehrecon_jax.cnn.scene_crops import TRAINING_KEYS, load_shards, read_manifest
 
     if args.crops is None or args.val_crops is None:
         raise InputError("--crops/--val-crops", "give both (training and validation crops)")
