@@ -159,7 +159,7 @@ def variant_config(variant: str, args: argparse.Namespace):
         overrides.setdefault("detect", {})["source"] = args.detector
     if args.asm:
         overrides.setdefault("shape", {})["asm_path"] = args.asm
-    if args.cnn_weights:
+    if args.cnn_weights is not None:
         overrides.setdefault("cnn", {})["weights"] = args.cnn_weights
     return load_config(CONFIGS / f"{variant}.toml", overrides)
 
@@ -175,7 +175,7 @@ def effective_config(config):
     the terms are summed may differ (e.g. Full without CNN sums 3d + position + shape, Base+S+P+O
     3d + shape + position).
     """
-    energy = energy_config_for(config.energy, has_cnn=bool(config.cnn.weights))
+    energy = energy_config_for(config.energy, has_cnn=config.cnn.enabled)
     terms = tuple(sorted(active_terms(energy)))
     energy = dataclasses.replace(energy, variant="base", terms=terms)
     return dataclasses.replace(config, energy=energy)

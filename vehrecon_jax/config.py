@@ -20,6 +20,10 @@ from typing import Any
 
 from vehrecon_jax.errors import InputError
 
+#: The CNN weights shipped in the package (``[cnn] weights = "shipped"``), trained on scene
+#: crops of the learning part of the CAD split (``data_cards/cnn_narrow_scene.md``).
+SHIPPED_CNN = Path(__file__).resolve().parent / "assets" / "cnn_narrow_scene"
+
 
 def _positive(name: str, value) -> None:
     if not value > 0:
@@ -230,7 +234,9 @@ class CNNConfig:
     smaller size on CPU (see ``docs/benchmarks.md``).
     """
 
-    weights: str = ""  # empty: no CNN; the CNN terms fall back to uninformative observations
+    # "shipped": the weights shipped in the package (SHIPPED_CNN, data_cards/cnn_narrow_scene.md);
+    # a folder; "" or "none": no CNN (the CNN terms fall back to uninformative observations)
+    weights: str = ""
     width: str = "narrow"  # "vgg19" | "narrow"
     input_size: int = 224
     viewpoint_levels: tuple[int, ...] = (8, 16, 32, 64)  # hierarchical bins, coarse to fine
@@ -261,6 +267,20 @@ class CNNConfig:
     train_template_seed: int = 0  # template vehicle set for training crops
     val_template_seed: int = 1  # a different (held-out) set for validation crops
     seed: int = 0
+
+    @property
+    def enabled(self) -> bool:
+        """Whether a CNN is configured (``weights`` neither empty nor "none")."""
+        return self.weights.strip().lower() not in ("", "none")
+
+    @property
+    def weights_path(self) -> str:
+        """The weights folder (``"shipped"`` resolved to :data:`SHIPPED_CNN`); "" without CNN."""
+        if not self.enabled:
+            return ""
+        if self.weights.strip().lower() == "shipped":
+            return str(SHIPPED_CNN)
+        return self.weights
 
     def __post_init__(self):
         _choice("width", self.width, ("vgg19", "narrow"))

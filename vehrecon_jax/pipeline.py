@@ -248,7 +248,7 @@ class Reconstructor:
             # model's types by name (types the CNN does not know get probability 0)
             if not hasattr(cnn, "with_type_order"):
                 raise InputError(
-                    config.cnn.weights or "CNN weights",
+                    config.cnn.weights_path or "CNN weights",
                     f"CNN types {cnn_types} differ from the shape model's "
                     f"{tuple(model.type_names)} ([shape].asm_path)",
                 )
@@ -603,12 +603,13 @@ def reconstructor_for(config: Config) -> Reconstructor:
 
 
 def load_cnn(config: Config):
-    """The CNN predictor named by ``config.cnn.weights`` (empty: none)."""
-    if not config.cnn.weights:
+    """The CNN predictor named by ``config.cnn.weights`` ("shipped": the package's; "" or
+    "none": no CNN)."""
+    if not config.cnn.enabled:
         return None
     from vehrecon_jax.cnn.infer import CNNPredictor
 
-    path = Path(config.cnn.weights)
+    path = Path(config.cnn.weights_path)
     if not path.exists():
         raise InputError(path, "CNN weights not found ([cnn].weights)")
     return CNNPredictor.from_weights(path)

@@ -49,7 +49,10 @@ def register(subparsers) -> None:
         help="stereo | labels | FILE or DIR of detection files (DIR/<id>.json); default: config's",
     )
     parser.add_argument("--config", type=Path, help="TOML config (defaults: the paper's values)")
-    parser.add_argument("--cnn-weights", help="CNN weights folder (overrides [cnn].weights)")
+    parser.add_argument(
+        "--cnn-weights",
+        help='CNN weights folder, "shipped" (the package\'s) or "none" (overrides [cnn].weights)',
+    )
     parser.add_argument("--asm", help="shape model asset (overrides [shape].asm_path)")
     parser.add_argument("--seed", type=int, help="PRNG seed (overrides the config's)")
     parser.add_argument("--resume", action="store_true", help="skip frames already written")
@@ -120,7 +123,7 @@ def process_frame(reconstructor, frame: Frame, config: Config, out: Path, pictur
         "variant": config.energy.variant,
         "energy_terms": list(active_terms(reconstructor.energy_config)),
         "shape_model": config.shape.asm_path or "default (package asset)",
-        "cnn_weights": config.cnn.weights or None,
+        "cnn_weights": config.cnn.weights_path or None,
         "detector": config.detect.source,
     }
     write_frame_outputs(reconstructor, result, frame, out, timings, provenance)
