@@ -70,3 +70,13 @@ def test_dump_and_reload_roundtrip(tmp_path):
     path.write_text(dumps_toml(cfg))
     assert load_config(path) == cfg
     assert load_config(path) != Config()
+
+
+def test_cnn_weights_names_shipped_none_or_a_folder():
+    from vehrecon_jax.config import SHIPPED_CNN, CNNConfig
+
+    assert not CNNConfig(weights="").enabled and CNNConfig(weights="").weights_path == ""
+    assert not CNNConfig(weights="none").enabled and not CNNConfig(weights=" None ").enabled
+    shipped = CNNConfig(weights="shipped")
+    assert shipped.enabled and shipped.weights_path == str(SHIPPED_CNN)
+    assert CNNConfig(weights="some/folder").weights_path == "some/folder"
