@@ -291,7 +291,7 @@ def run(args: argparse.Namespace) -> int:
     if result["history"]:
         from vehrecon_jax.cnn.figures import learning_curve
 
-        learning_curve(result["history"], out / "learning_curve.png", title=str(out))
+        learning_curve(result["history"], out / "learning_curve.png", title=out.name)
         last = result["history"][-1]
         print(
             f"epoch {last['epoch']}: val loss {last['val_loss']:.4f}, "
