@@ -234,9 +234,10 @@ class CNNConfig:
     smaller size on CPU (see ``docs/benchmarks.md``).
     """
 
-    # "shipped": the weights shipped in the package (SHIPPED_CNN, data_cards/cnn_narrow_scene.md);
-    # a folder; "" or "none": no CNN (the CNN terms fall back to uninformative observations)
-    weights: str = ""
+    # "shipped" (default): the weights shipped in the package (SHIPPED_CNN,
+    # data_cards/cnn_narrow_scene.md); a folder; "" or "none": no CNN (the CNN terms fall back to
+    # uninformative observations)
+    weights: str = "shipped"
     width: str = "narrow"  # "vgg19" | "narrow"
     input_size: int = 224
     viewpoint_levels: tuple[int, ...] = (8, 16, 32, 64)  # hierarchical bins, coarse to fine

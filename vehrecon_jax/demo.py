@@ -86,11 +86,11 @@ def make_demo_dataset(
 
 
 def demo_config(config=None):
-    """The demo's config: the paper's parameters, the Base+S+P+O variant (its CNN-free part
-    without CNN weights: 3D likelihood, shape prior, position prior)."""
+    """The demo's config: the default (the paper's Full with the shipped CNN,
+    ``[cnn] weights = "shipped"``)."""
     from vehrecon_jax.config import load_config
 
-    return config or load_config(overrides={"energy": {"variant": "base_s_p_o"}})
+    return config or load_config()
 
 
 def run_demo(out: str | Path, frames: int = 3, seed: int = 0, config=None) -> dict:

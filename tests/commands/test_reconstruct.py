@@ -60,7 +60,8 @@ def test_corrupt_frame_reported_others_written(root_with_corrupt_frame, tmp_path
         labels = read_labels(out / "label_2" / f"{frame_id}.txt")
         assert labels and all(label.score is not None for label in labels)
         document = json.loads((out / "json" / f"{frame_id}.json").read_text())
-        assert document["energy_terms"] == ["3d", "shape", "position"]
+        # the default config has the shipped CNN, so Base+S+P+O keeps its orientation prior
+        assert document["energy_terms"] == ["3d", "shape", "position", "orientation"]
         assert len(document["vehicles"]) == len(labels)
         assert set(document["vehicles"][0]) >= {
             "t",

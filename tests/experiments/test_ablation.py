@@ -95,16 +95,21 @@ def test_type_scores_and_figures(ablation, results, tmp_path):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+NO_CNN = {"cnn": {"weights": "none"}}
+
+
 def _committed_configs(overrides=None):
+    """The committed variant configs, without a CNN unless ``overrides`` names one (as
+    ``ablation.py --cnn-weights none``)."""
     return {
-        v: load_config(EXPERIMENTS / "configs" / f"{v}.toml", overrides or {})
+        v: load_config(EXPERIMENTS / "configs" / f"{v}.toml", overrides or NO_CNN)
         for v in ("base", "base_s", "base_s_p_o", "base_k_w", "full", "full_refine")
     }
 
 
 def test_without_cnn_the_cnn_variants_are_identical_to_earlier_ones(ablation):
     configs = _committed_configs()
-    assert not any(c.cnn.weights for c in configs.values())
+    assert not any(c.cnn.enabled for c in configs.values())
     twins = ablation.identical_variants(configs)
     # base_k_w without keypoint/wireframe is (3d, shape_mean) = base; full without keypoint,
     # wireframe, orientation is {3d, position, shape} = base_s_p_o without orientation;
@@ -129,7 +134,7 @@ def test_with_cnn_weights_every_variant_is_its_own_run(ablation):
 def test_any_other_difference_keeps_variants_apart(ablation):
     configs = _committed_configs()
     configs["base_k_w"] = load_config(
-        EXPERIMENTS / "configs" / "base_k_w.toml", {"energy": {"w_3d": 0.5}}
+        EXPERIMENTS / "configs" / "base_k_w.toml", {"energy": {"w_3d": 0.5}, **NO_CNN}
     )
     assert ablation.identical_variants(configs)["base_k_w"] is None
     key = ablation.effective_config(configs["full"])
@@ -169,6 +174,7 @@ def test_main_reconstructs_identical_variants_once(ablation, results, tmp_path, 
     monkeypatch.setattr(ablation, "resolve_label_root", lambda root: root)
     out = tmp_path / "out"
     argv = ["--root", str(tmp_path), "--out", str(out), "--detector", "labels"]
+    argv += ["--cnn-weights", "none"]
     assert ablation.main(argv) == 0
     assert calls == ["base", "base_s", "base_s_p_o", "full_refine"]
     for variant in ("base_k_w", "full"):

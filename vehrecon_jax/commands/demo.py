@@ -17,7 +17,11 @@ def register(subparsers) -> None:
     parser.add_argument("--out", type=Path, default=Path("demo_out"), help="output folder")
     parser.add_argument("--frames", type=int, default=3, help="frames to render (default 3)")
     parser.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
-    parser.add_argument("--config", type=Path, help="TOML config (default: Base+S+P+O)")
+    parser.add_argument(
+        "--config",
+        type=Path,
+        help="TOML config (default: the default config, Full with the shipped CNN)",
+    )
     parser.set_defaults(run=run)
 
 
