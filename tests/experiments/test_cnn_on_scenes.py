@@ -35,6 +35,8 @@ def test_summary_counts_shares_and_medians(script):
             "viewpoint_error_deg": 10.0,
             "type_correct": True,
             "strong_peaks": 2,
+            "pck_correct": 3,
+            "pck_total": 4,
             "peak_error_box": 0.1,
             "box_over_keypoint_extent_wh": [1.0, 1.2],
         },
@@ -42,6 +44,8 @@ def test_summary_counts_shares_and_medians(script):
             "viewpoint_error_deg": 170.0,
             "type_correct": False,
             "strong_peaks": 0,
+            "pck_correct": 0,
+            "pck_total": 6,
             "peak_error_box": None,
         },
     ]
@@ -51,4 +55,21 @@ def test_summary_counts_shares_and_medians(script):
     assert s["type_top1_pct"] == 50.0 and s["vehicles_with_strong_peaks_pct"] == 50.0
     assert s["peak_error_box_median"] == pytest.approx(0.1)
     assert s["box_over_keypoint_extent_median_wh"] == [1.0, 1.2] and s["box_ratio_n"] == 1
+    assert s["keypoint_pck_0_1_pct"] == pytest.approx(30.0)  # 3 of 10 visible keypoints
+    assert s["visible_keypoints_per_vehicle_mean"] == pytest.approx(5.0)
     assert script.summary([]) == {"n": 0}
+
+
+def test_keypoint_visibility_reads_the_surface_at_the_keypoints_pixel(script):
+    """Hand-made depth: a 10 m wall with a 5 m occluder over columns 0-4."""
+    import numpy as np
+
+    depth = np.full((20, 20), 10.0)
+    depth[:, :5] = 5.0
+    points = np.array([[0, 0, 10.0], [0, 0, 10.0], [0, 0, 9.0], [0, 0, 10.0]])
+    uv = np.array([[12.0, 10.0], [2.0, 10.0], [2.0, 10.0], [30.0, 10.0]])
+    box = (0.0, 0.0, 19.5, 19.5)
+    visible = script.keypoint_visibility(points, uv, depth, box)
+    # on the wall: seen; behind the occluder: hidden; in front of the wall but behind the
+    # occluder: hidden; outside the image and the box: not counted
+    assert visible.tolist() == [True, False, False, False]
