@@ -36,6 +36,7 @@ import numpy as np
 
 from vehrecon_jax.cnn.crops import crop_sample_grid, pixel_range_box
 from vehrecon_jax.cnn.infer import CNNPredictor
+from vehrecon_jax.cnn.training_data import inside_box, zbuffer_visible
 from vehrecon_jax.data.atomic import atomic_write_text
 from vehrecon_jax.data.kitti import read_calib, read_disparity_png
 from vehrecon_jax.eval.pose import DISTANCE_BINS_M
@@ -62,15 +63,9 @@ def peak_positions(heatmaps: np.ndarray, box) -> tuple[np.ndarray, np.ndarray]:
 
 
 def keypoint_visibility(points_c: np.ndarray, uv: np.ndarray, depth: np.ndarray, box) -> np.ndarray:
-    """(K,) bool: inside ``box`` and not behind the surface at the keypoint's own pixel."""
-    h, w = depth.shape
-    col, row = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
-    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
-    inside &= (uv[:, 0] >= box[0]) & (uv[:, 0] <= box[2]) & (uv[:, 1] >= box[1])
-    inside &= uv[:, 1] <= box[3]
-    surface = depth[np.clip(row, 0, h - 1), np.clip(col, 0, w - 1)]
-    z = points_c[:, 2]
-    return inside & (z <= surface + 0.1 + 0.01 * z)
+    """(K,) bool: inside ``box`` and not behind the surface at the keypoint's own pixel (the
+    scene-crop rule, :func:`~vehrecon_jax.cnn.training_data.zbuffer_visible`)."""
+    return zbuffer_visible(points_c, uv, depth, neighbourhood=0) & inside_box(uv, box)
 
 
 def vehicle_records(root: Path, cnn: CNNPredictor, peak: float) -> list[dict]:

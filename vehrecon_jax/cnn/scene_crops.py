@@ -46,7 +46,7 @@ import cv2
 import numpy as np
 
 from vehrecon_jax.cnn.crops import crop_and_resize, image_to_crop, pixel_range_box
-from vehrecon_jax.cnn.training_data import _visible, side_maps
+from vehrecon_jax.cnn.training_data import inside_box, side_maps, zbuffer_visible
 from vehrecon_jax.render.rasterizer import project_points
 from vehrecon_jax.shape import topology as topo
 
@@ -78,8 +78,8 @@ class SceneCropSettings:
       min_box_height_px: smallest label box height that gives a crop.
       max_occlusion_level: KITTI occlusion level 0-3; more occluded vehicles give no crop.
       jpeg_probability, jpeg_quality: JPEG re-compression of the frame before cropping.
-      keypoint_sigma, wireframe_sigma: target blob and line widths, fractions of S (the values
-        the CNN config's ``keypoint_sigma`` / ``wireframe_sigma`` name).
+      wireframe_sigma: line width of the wireframe targets, a fraction of S (the CNN config's
+        ``wireframe_sigma``; keypoint blobs are drawn at training time from the positions).
       randomise: use :data:`~vehrecon_jax.synth.frame.TRAINING_LOOK` (else the benchmark's look).
     """
 
@@ -94,7 +94,6 @@ class SceneCropSettings:
     max_occlusion_level: int = 2
     jpeg_probability: float = 0.5
     jpeg_quality: tuple[int, int] = (30, 95)
-    keypoint_sigma: float = 0.02
     wireframe_sigma: float = 0.012
     randomise: bool = True
 
@@ -166,13 +165,7 @@ def frame_crops(
         keypoints_c = to_camera(frame.ground, vehicle.placement, keypoints_v)
         appearance_c = keypoints_c[topo.APPEARANCE]
         uv = project_points(appearance_c, intrinsics)
-        in_box = (
-            (uv[:, 0] >= box[0])
-            & (uv[:, 0] <= box[2])
-            & (uv[:, 1] >= box[1])
-            & (uv[:, 1] <= box[3])
-        )
-        visible = _visible(appearance_c, uv, depth, neighbourhood=0) & in_box
+        visible = zbuffer_visible(appearance_c, uv, depth, neighbourhood=0) & inside_box(uv, box)
         wire = side_maps(
             keypoints_v,
             keypoints_c,
@@ -190,7 +183,9 @@ def frame_crops(
                 "wireframe": np.round(wire * 255).astype(np.uint8),
                 "keypoints": ((image_to_crop(uv, box, size) + 0.5) / size).astype(np.float32),
                 "keypoint_visible": visible,
-                "viewpoint": (translation, float(vehicle.placement.heading)),
+                "viewpoint": np.float32(
+                    viewpoint_azimuth_numpy(translation, vehicle.placement.heading)
+                ),
                 "type": np.int32(list(type_names).index(vehicle.model.fine_type)),
                 "box_wh": np.array([box[2] - box[0], box[3] - box[1]], dtype=np.float32),
                 "distance_m": np.float32(np.hypot(*translation)),
@@ -199,8 +194,6 @@ def frame_crops(
                 "frame": np.int32(index),
             }
         )
-    for crop in crops:
-        crop["viewpoint"] = np.float32(viewpoint_azimuth_numpy(*crop["viewpoint"]))
     return crops
 
 

@@ -133,7 +133,7 @@ class Sample:
     box_wh: np.ndarray  # (2,) box size in rendered pixels
 
 
-def _visible(points_c, uv, depth, tolerance_m=0.1, neighbourhood: int = 1):
+def zbuffer_visible(points_c, uv, depth, tolerance_m=0.1, neighbourhood: int = 1):
     """Z-buffer visibility of camera-frame points at projected ``uv``: no farther than
     ``tolerance_m + 1 %`` behind the rendered surface at their pixel or, with ``neighbourhood``
     1, at one of its 8 neighbours (0: the pixel alone)."""
@@ -151,6 +151,11 @@ def _visible(points_c, uv, depth, tolerance_m=0.1, neighbourhood: int = 1):
     return inside & (z <= best + tolerance_m + 0.01 * z)
 
 
+def inside_box(uv, box) -> np.ndarray:
+    """(N,) bool: image points ``uv`` (N, 2) inside the box ``(u0, v0, u1, v1)``, edges included."""
+    return (uv[:, 0] >= box[0]) & (uv[:, 0] <= box[2]) & (uv[:, 1] >= box[1]) & (uv[:, 1] <= box[3])
+
+
 def side_maps(
     keypoints_v, keypoints_c, intrinsics, depth, box, size: int, sigma: float, neighbourhood=1
 ):
@@ -158,7 +163,7 @@ def side_maps(
 
     For each side (front, back, left, right; ``topology.edge_sides`` of this vehicle) the visible
     pieces of its edges: points every pixel along each edge, kept where the z-buffer ``depth``
-    shows them (:func:`_visible` with ``neighbourhood``), drawn as polylines blurred by
+    shows them (:func:`zbuffer_visible` with ``neighbourhood``), drawn as polylines blurred by
     ``sigma`` (fraction of S).
     ``keypoints_c``: the vehicle's keypoints in the camera frame of ``intrinsics``.
     """
@@ -177,7 +182,7 @@ def side_maps(
         t = ((np.arange(len(edge_of)) - first[edge_of]) / (counts[edge_of] - 1))[:, None]
         pts = pa[edge_of] + t * (pb[edge_of] - pa[edge_of])
         puv = project_points(pts, intrinsics)
-        vis = _visible(pts, puv, depth, neighbourhood=neighbourhood)
+        vis = zbuffer_visible(pts, puv, depth, neighbourhood=neighbourhood)
         xy = image_to_crop(puv, box, size)
         # runs of consecutive visible points of one edge are the drawn polylines
         starts = vis & ~np.r_[False, vis[:-1] & (edge_of[1:] == edge_of[:-1])]
@@ -294,10 +299,7 @@ def render_sample(
 
     appearance_c = body_c[topo.APPEARANCE]
     uv = project_points(appearance_c, intr)
-    in_box = (
-        (uv[:, 0] >= box[0]) & (uv[:, 0] <= box[2]) & (uv[:, 1] >= box[1]) & (uv[:, 1] <= box[3])
-    )
-    visible = _visible(appearance_c, uv, view.depth) & in_box
+    visible = zbuffer_visible(appearance_c, uv, view.depth) & inside_box(uv, box)
     crop_xy = image_to_crop(uv, box, size)
     keypoints = (crop_xy + 0.5) / size
 
