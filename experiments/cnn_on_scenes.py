@@ -39,6 +39,7 @@ from vehrecon_jax.cnn.infer import CNNPredictor
 from vehrecon_jax.cnn.training_data import inside_box, zbuffer_visible
 from vehrecon_jax.data.atomic import atomic_write_text
 from vehrecon_jax.data.kitti import read_calib, read_disparity_png
+from vehrecon_jax.stereo.disparity import compute_disparity
 from vehrecon_jax.eval.pose import DISTANCE_BINS_M
 from vehrecon_jax.geometry.viewpoint import viewpoint_azimuth
 from vehrecon_jax.shape.topology import APPEARANCE
@@ -83,6 +84,12 @@ def vehicle_records(root: Path, cnn: CNNPredictor, peak: float) -> list[dict]:
         image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
         disparity = read_disparity_png(training / "disp_occ_0" / f"{frame}.png")
         rig = calib.rig
+        stereo = None
+        if cnn.needs_disparity:  # the depth channel from the pipeline's own matcher, not disp_occ_0
+            right = cv2.cvtColor(
+                cv2.imread(str(training / "image_3" / f"{frame}.png")), cv2.COLOR_BGR2RGB
+            )
+            stereo = compute_disparity(image, right)
         with np.errstate(divide="ignore"):
             depth = np.where(disparity > 0, rig.fx * rig.baseline / disparity, np.inf)
         for vehicle in json.loads(path.read_text())["vehicles"]:
@@ -90,7 +97,8 @@ def vehicle_records(root: Path, cnn: CNNPredictor, peak: float) -> list[dict]:
                 continue
             b = [int(x) for x in vehicle["bbox_visible"]]
             box = pixel_range_box(b[0], b[1], b[2] + 1, b[3] + 1)
-            heat, viewpoint, types = cnn.run_crops(cnn.crops(image, [box]))
+            inputs = cnn.input_crops(image, [box], stereo, rig.fx * rig.baseline)
+            heat, viewpoint, types = cnn.run_crops(inputs)
             mode = (np.argmax(viewpoint[0]) + 0.5) * 2 * np.pi / viewpoint.shape[-1]
             t = np.asarray(vehicle["translation_g"], dtype=np.float64)
             truth = float(viewpoint_azimuth(t, float(vehicle["heading_g"])))

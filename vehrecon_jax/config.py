@@ -243,6 +243,10 @@ class CNNConfig:
     viewpoint_levels: tuple[int, ...] = (8, 16, 32, 64)  # hierarchical bins, coarse to fine
     preprocessing: str = "centre"  # "centre" | "torchvision" | "caffe" (imported VGG19)
     freeze_input_branch: bool = False  # paper: frozen (ImageNet-initialised); here from scratch
+    # Beyond the paper: train on RGB plus the crop's relative depth from the frame's disparity
+    # (vehrecon_jax/cnn/depth_channel.py; scene crops rendered with --depth-channel). Inference
+    # reads the channel count from the weights.
+    depth_channel: bool = False
     # Training (paper: Adam beta1 0.9, beta2 0.999, lr 1e-4, batch 50, x0.1 after 5 epochs
     # without validation improvement, dropout 0.5 on the FC layers).
     learning_rate: float = 1e-4

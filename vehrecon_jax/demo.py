@@ -29,31 +29,10 @@ DEMO_VEHICLE_SEED = 12345
 
 
 def template_vehicle_library(seed: int = DEMO_VEHICLE_SEED):
-    """Renderable template vehicles, one per exemplar of ``template_exemplars(seed)`` (36)."""
-    from vehrecon_jax.shape.templates import template_exemplars
-    from vehrecon_jax.shape.topology import FACES
-    from vehrecon_jax.synth.vehicles import VehicleModel, label_parts
+    """Renderable template vehicles of ``template_exemplars(seed)`` (36), the demo's by default."""
+    from vehrecon_jax.synth.vehicles import template_vehicle_library as library
 
-    keypoints, types = template_exemplars(seed)
-    faces = np.asarray(FACES, dtype=np.int64)
-    library = []
-    for index, (points, type_name) in enumerate(zip(keypoints, types, strict=True)):
-        vertices = np.asarray(points, dtype=np.float64)
-        library.append(
-            VehicleModel(
-                name=f"template-{type_name}-{index:02d}",
-                fine_type=type_name,
-                vertices=vertices,
-                faces=faces,
-                part=label_parts(vertices, faces),
-                source="",
-            )
-        )
-    return library
-
-
-def _template_keypoints(model) -> np.ndarray:
-    return model.vertices
+    return library(seed)
 
 
 def make_demo_dataset(
@@ -62,12 +41,13 @@ def make_demo_dataset(
     """Renders ``frames`` KITTI-layout frames of template vehicles into ``out/training``."""
     from vehrecon_jax.commands.synth import FrameJob
     from vehrecon_jax.synth.frame import SynthConfig
+    from vehrecon_jax.synth.vehicles import template_keypoints
     from vehrecon_jax.synth.writer import make_folders
 
     config = SynthConfig(min_vehicles=min_vehicles, max_vehicles=max_vehicles, lidar=True)
     training = make_folders(Path(out))
     # a template vehicle's mesh vertices are its keypoints: exact ground-truth keypoints
-    job = FrameJob(template_vehicle_library(), config, training, seed, _template_keypoints)
+    job = FrameJob(template_vehicle_library(), config, training, seed, template_keypoints)
     for index in range(frames):
         job(index)
     atomic_write_text(

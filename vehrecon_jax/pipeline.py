@@ -451,6 +451,8 @@ class Reconstructor:
                 np.stack([o.left_box for o in stereo_obs]),
                 np.stack([o.right_box for o in stereo_obs]),
                 heatmap_size=self.config.energy.heatmap_size,
+                disparity=layout.disparity,
+                focal_baseline=rig.fx * rig.baseline,
             )
         timings["cnn_s"] = time.perf_counter() - started
 

@@ -49,3 +49,19 @@ def test_topk_and_accumulator():
     assert r["keypoint_pck_0_1"] == 1.0 and r["n_crops"] == 2
     assert r["viewpoint_acc_22_5"] == 0.5 and r["viewpoint_acc_45"] == 0.5
     assert (r["type_top1"], r["type_top2"], r["type_top3"]) == (0.5, 1.0, 1.0)
+
+
+def test_crops_of_an_unknown_type_are_not_scored_for_type():
+    acc = Accumulator()
+    batch = {
+        "keypoints": np.full((3, 1, 2), 0.5),
+        "keypoint_visible": np.zeros((3, 1), bool),
+        "box_wh": np.full((3, 2), 40.0),
+        "viewpoint": np.zeros(3),
+        "type": np.array([0, -1, 1]),
+    }
+    probs = np.array([[0.9, 0.1], [0.2, 0.8], [0.6, 0.4]])
+    acc.add(np.zeros((3, 8, 8, 1)), np.zeros(3), probs, batch)
+    r = acc.result()
+    assert r["n_crops"] == 3 and r["viewpoint_acc_22_5"] == 1.0
+    assert (r["type_top1"], r["type_top2"]) == (0.5, 1.0)  # of the two typed crops

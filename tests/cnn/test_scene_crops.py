@@ -11,7 +11,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vehrecon_jax.cnn.crops import crop_and_resize, image_to_crop, pixel_range_box
-from vehrecon_jax.cnn.scene_crops import SHARD_KEYS, SceneCropSettings, frame_crops, stack_crops
+from vehrecon_jax.cnn.scene_crops import (
+    SHARD_KEYS,
+    UNKNOWN_TYPE,
+    SceneCropSettings,
+    frame_crops,
+    stack_crops,
+    type_index,
+    type_masks,
+)
 from vehrecon_jax.geometry.viewpoint import viewpoint_azimuth, viewpoint_azimuth_numpy
 from vehrecon_jax.render.rasterizer import project_points
 from vehrecon_jax.shape import topology as topo
@@ -163,9 +171,21 @@ def test_frame_crops_are_a_function_of_seed_and_index_alone():
     assert len(c) != len(a) or not np.array_equal(c[0]["images"], a[0]["images"])
 
 
-def test_a_mesh_type_outside_the_network_types_is_an_error():
-    with pytest.raises(ValueError):
-        frame_crops(0, 7, LIBRARY, keypoints_of, ("compact", "sedan"), SETTINGS)
+def test_a_mesh_type_outside_the_network_types_is_the_unknown_type():
+    crops = frame_crops(0, 7, LIBRARY, keypoints_of, ("compact", "sedan"), SETTINGS)
+    full = frame_crops(0, 7, LIBRARY, keypoints_of, TYPES, SETTINGS)
+    got = np.array([c["type"] for c in crops])
+    want = np.array([c["type"] for c in full])
+    np.testing.assert_array_equal(got, np.where(want == 2, UNKNOWN_TYPE, want))
+    assert np.any(got == UNKNOWN_TYPE) and np.any(got >= 0)
+
+
+def test_type_index_and_masks_by_hand():
+    assert type_index("SUV", TYPES) == 2 and type_index("sports", TYPES) == UNKNOWN_TYPE
+    masks = type_masks(np.array([1, UNKNOWN_TYPE, 0]), 3)
+    np.testing.assert_array_equal(
+        masks, [[False, True, False], [True, True, True], [True, False, False]]
+    )
 
 
 def test_jpeg_recompression_changes_the_crops_only_by_compression():

@@ -116,3 +116,97 @@ def test_train_cnn_init_weights_must_match_the_architecture(tmp_path, meshes, ca
     args += ["--val-crops", str(tmp_path / "val"), "--input-size", "32", "--quiet"]
     assert main(args + ["--init-weights", str(shipped)]) == 2
     assert "differs" in capsys.readouterr().err
+
+
+def test_template_vehicles_alone_or_beside_cad_meshes(tmp_path, meshes):
+    out = tmp_path / "tmpl"
+    args = ["scene-crops", "--templates", "5", "--out", str(out)] + COMMON + ["--seed", "2"]
+    assert main(args) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["template_seed"] == 5 and len(manifest["cad_models"]) == 36
+    assert all(name.startswith("template-") for name in manifest["cad_models"])
+    crops = load_shards(out)
+    assert len(crops["images"]) > 0 and crops["keypoint_visible"].any()
+    assert _run(tmp_path / "both", meshes, "--seed", "2", "--templates", "5") == 0
+    both = json.loads((tmp_path / "both" / "manifest.json").read_text())["cad_models"]
+    assert set(both) == {"obj/sedan", "obj/suv"} | set(manifest["cad_models"])
+    # another template seed is another data set: --resume refuses it
+    assert _run(tmp_path / "both", meshes, "--seed", "2", "--templates", "6", "--resume") == 2
+
+
+def test_scene_crops_need_meshes_or_templates(tmp_path, capsys):
+    assert main(["scene-crops", "--out", str(tmp_path / "x")] + COMMON) == 2
+    assert "--templates" in capsys.readouterr().err
+
+
+def test_train_cnn_on_several_crop_folders(tmp_path, meshes):
+    assert _run(tmp_path / "train", meshes, "--seed", "0") == 0
+    tmpl = ["scene-crops", "--templates", "5", "--out", str(tmp_path / "tmpl")] + COMMON
+    assert main(tmpl + ["--seed", "4"]) == 0
+    assert _run(tmp_path / "val", meshes, "--seed", "1") == 0
+    out = tmp_path / "cnn"
+    args = ["train-cnn", "--out", str(out), "--crops", str(tmp_path / "train")]
+    args += [str(tmp_path / "tmpl"), "--val-crops", str(tmp_path / "val")]
+    args += ["--epochs", "1", "--batch-size", "4", "--input-size", "32", "--quiet"]
+    assert main(args) == 0
+    data = json.loads((out / "cnn.json").read_text())["training_data"]
+    n = len(load_shards(tmp_path / "train")["images"]) + len(load_shards(tmp_path / "tmpl")["images"])
+    assert data["n_train"] == n and "template vehicles of seed 5" in data["train_vehicles"]
+
+
+def test_crops_of_an_unknown_type_train_no_type_loss(tmp_path, meshes):
+    import argparse
+
+    from vehrecon_jax.cnn.scene_crops import UNKNOWN_TYPE
+    from vehrecon_jax.commands.train_cnn import scene_crop_datasets
+    from vehrecon_jax.config import load_config
+
+    assert _run(tmp_path / "train", meshes, "--seed", "0") == 0
+    assert _run(tmp_path / "val", meshes, "--seed", "1") == 0
+    # mark the first training shard's crops as of a type the network lacks
+    shard = tmp_path / "train" / "shard_00000.npz"
+    with np.load(shard) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["type"][:] = UNKNOWN_TYPE
+    np.savez(shard, **arrays)
+    names = ("compact", "sedan", "SUV", "estate", "sports", "truck", "van")
+    cfg = load_config(None, {"cnn": {"input_size": 32}}).cnn
+    args = argparse.Namespace(
+        crops=[tmp_path / "train"], val_crops=[tmp_path / "val"], cad=None, val_cad=None,
+        n_train=None, n_val=None,
+    )
+    train, val, _ = scene_crop_datasets(args, cfg, names)
+    unknown = train["type"] == UNKNOWN_TYPE
+    assert unknown.any() and (~unknown).any()
+    assert train["type_mask"][unknown].all() and train["type_mask"].shape == (len(unknown), 7)
+    np.testing.assert_array_equal(train["type_mask"][~unknown].sum(axis=1), 1)
+    assert "type_mask" in val and np.all(train["heatmap_weight"] == 1)
+
+
+def test_depth_channel_crops_and_training(tmp_path, meshes, capsys):
+    from vehrecon_jax.cnn.checkpoint import load_weights
+    from vehrecon_jax.cnn.scene_crops import DEPTH_KEY
+
+    assert _run(tmp_path / "train", meshes, "--seed", "0", "--depth-channel") == 0
+    assert _run(tmp_path / "val", meshes, "--seed", "1", "--depth-channel") == 0
+    crops = load_shards(tmp_path / "train")
+    depth = crops[DEPTH_KEY]
+    assert depth.dtype == np.uint8 and depth.shape == crops["images"].shape[:3]
+    # cars are seen against a background: both ends of the channel occur
+    assert (depth > 200).any() and (np.abs(depth.astype(int) - 128) < 20).any()
+    assert json.loads((tmp_path / "train" / "manifest.json").read_text())["settings"][
+        "depth_channel"
+    ]
+    out = tmp_path / "cnn"
+    args = ["train-cnn", "--out", str(out), "--crops", str(tmp_path / "train")]
+    args += ["--val-crops", str(tmp_path / "val"), "--depth-channel", "--epochs", "1"]
+    args += ["--batch-size", "4", "--input-size", "32", "--quiet"]
+    assert main(args) == 0
+    arch, _, meta = load_weights(out)
+    assert arch.input_channels == 4 and meta["cnn_config"]["depth_channel"] is True
+    # RGB-only crops cannot train a depth network
+    assert _run(tmp_path / "rgb", meshes, "--seed", "2") == 0
+    args = ["train-cnn", "--out", str(tmp_path / "cnn2"), "--crops", str(tmp_path / "rgb")]
+    args += ["--val-crops", str(tmp_path / "val"), "--depth-channel", "--input-size", "32"]
+    assert main(args + ["--quiet"]) == 2
+    assert "--depth-channel" in capsys.readouterr().err

@@ -21,6 +21,10 @@ Augmentations:
   targets inside the strip are removed (wireframe maps zeroed, keypoints there marked invisible),
   because the keypoint branch is meant to respond to what is seen.
 - **Gamma**: ``I -> I^g`` with ``g ~ U(0.1, 2.0)`` per sample.
+
+A crop with the relative-depth channel (``images`` (B, S, S, 4), :mod:`vehrecon_jax.cnn.
+depth_channel`) flips with its image; the occluding strip sets it to 0 (encoded: ``D = -1``,
+something in front); gamma leaves it alone.
 """
 
 from __future__ import annotations
@@ -83,8 +87,11 @@ def occlude_batch(batch: dict, fraction, from_left, colour) -> dict:
 
 
 def gamma_batch(batch: dict, gamma) -> dict:
+    """``I -> I^gamma`` on the RGB channels; a depth channel passes unchanged."""
     out = dict(batch)
-    out["images"] = jnp.clip(batch["images"], 0.0, 1.0) ** gamma[:, None, None, None]
+    images = batch["images"]
+    rgb = jnp.clip(images[..., :3], 0.0, 1.0) ** gamma[:, None, None, None]
+    out["images"] = jnp.concatenate([rgb, images[..., 3:]], axis=-1)
     return out
 
 
@@ -96,14 +103,17 @@ def augment_batch(
     gamma_range: tuple[float, float] = (0.1, 2.0),
 ) -> dict:
     """All three augmentations with fresh random draws from ``key``."""
-    b = batch["images"].shape[0]
+    b, channels = batch["images"].shape[0], batch["images"].shape[-1]
     k_flip, k_frac, k_side, k_col, k_gamma = jax.random.split(key, 5)
+    colour = jax.random.uniform(k_col, (b, 3))
+    if channels > 3:  # the occluder is in front: relative depth -1, encoded 0
+        colour = jnp.concatenate([colour, jnp.zeros((b, channels - 3))], axis=-1)
     batch = flip_batch(batch, jax.random.bernoulli(k_flip, 0.5, (b,)), keypoint_mirror)
     batch = occlude_batch(
         batch,
         jax.random.uniform(k_frac, (b,), maxval=max_occlusion),
         jax.random.bernoulli(k_side, 0.5, (b,)),
-        jax.random.uniform(k_col, (b, 3)),
+        colour,
     )
     gamma = jax.random.uniform(k_gamma, (b,), minval=gamma_range[0], maxval=gamma_range[1])
     return gamma_batch(batch, gamma)

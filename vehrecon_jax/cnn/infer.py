@@ -151,11 +151,18 @@ class CNNPredictor:
         mapped = type_probs @ self._type_order[1].T
         return mapped / np.maximum(mapped.sum(axis=-1, keepdims=True), 1e-12)
 
+    @property
+    def needs_disparity(self) -> bool:
+        """Whether the network takes the relative-depth channel (RGB + D, 4 input channels)."""
+        return self.arch.input_channels == 4
+
     def run_crops(self, crops: np.ndarray):
-        """(N, S, S, 3) float crops in [0, 1] -> heatmaps (N,S,S,C_A+4), viewpoint, type probs."""
+        """(N, S, S, C) float crops in [0, 1] -> heatmaps (N,S,S,C_A+4), viewpoint, type probs."""
         n = len(crops)
         padded = 1 << max(int(np.ceil(np.log2(max(n, 1)))), 0)
-        batch = np.zeros((padded, self.input_size, self.input_size, 3), np.float32)
+        batch = np.zeros(
+            (padded, self.input_size, self.input_size, self.arch.input_channels), np.float32
+        )
         batch[:n] = crops
         heat, vp, ty = self._run(self.variables, jnp.asarray(batch))
         return np.asarray(heat[:n]), np.asarray(vp[:n]), self._types_out(np.asarray(ty[:n]))
@@ -176,10 +183,40 @@ class CNNPredictor:
             else np.zeros((0, self.input_size, self.input_size, 3), np.float32)
         )
 
+    def input_crops(self, image, boxes, disparity=None, focal_baseline=None) -> np.ndarray:
+        """(N, S, S, C) network inputs of ``boxes`` in ``image``: the RGB crops in [0, 1], and for
+        a depth network (:attr:`needs_disparity`) the encoded relative depth ``(D + 1) / 2`` of
+        ``disparity`` (H, W, NaN invalid) with ``focal_baseline`` = f b.
+
+        Raises:
+          InputError: a depth network without a disparity map.
+        """
+        rgb = self.crops(image, boxes)
+        if not self.needs_disparity:
+            return rgb
+        if disparity is None or focal_baseline is None:
+            raise InputError("cnn", "this network takes a depth channel: give the disparity map")
+        from vehrecon_jax.cnn.depth_channel import depth_crops
+
+        depth = depth_crops(disparity, boxes, self.input_size, focal_baseline)
+        return np.concatenate([rgb, ((depth + 1.0) / 2.0)[..., None].astype(np.float32)], -1)
+
     def predict(
-        self, image_left, image_right, boxes_left, boxes_right, heatmap_size: int | None = None
+        self,
+        image_left,
+        image_right,
+        boxes_left,
+        boxes_right,
+        heatmap_size: int | None = None,
+        disparity: np.ndarray | None = None,
+        focal_baseline: float | None = None,
     ) -> list[CNNPrediction]:
-        """Predictions for D detections; images (H, W, 3) RGB, uint8 or [0, 1]; boxes (D, 4)."""
+        """Predictions for D detections; images (H, W, 3) RGB, uint8 or [0, 1]; boxes (D, 4).
+
+        ``disparity`` (H, W) of the left image (NaN invalid) and ``focal_baseline`` (f b, pixel
+        metres) are needed by a network with the depth channel (:attr:`needs_disparity`) and
+        ignored otherwise.
+        """
         boxes_left = np.asarray(boxes_left, dtype=np.float64).reshape(-1, 4)
         boxes_right = np.asarray(boxes_right, dtype=np.float64).reshape(-1, 4)
         if len(boxes_left) != len(boxes_right):
@@ -190,9 +227,11 @@ class CNNPredictor:
         d = len(boxes_left)
         if d == 0:
             return []
-        crops = np.concatenate(
-            [self.crops(image_left, boxes_left), self.crops(image_right, boxes_right)]
-        )
+        left = self.input_crops(image_left, boxes_left, disparity, focal_baseline)
+        right = self.crops(image_right, boxes_right)
+        if self.needs_disparity:  # the left map's channel: the same surface, 0.54 m apart
+            right = np.concatenate([right, left[..., 3:]], axis=-1)
+        crops = np.concatenate([left, right])
         heat, vp, ty = self.run_crops(crops)
         size = heatmap_size or self.input_size
         heat = _pool(heat, size)

@@ -112,9 +112,12 @@ def kitti_crops(
 
 
 def with_full_targets(data: dict[str, np.ndarray], n_types: int) -> dict[str, np.ndarray]:
-    """Rendered crops in the layout of :func:`kitti_crops`: one-type sets, heatmap weight 1."""
+    """Rendered crops in the layout of :func:`kitti_crops`: one-type sets (all types for an
+    unknown type, :func:`~vehrecon_jax.cnn.scene_crops.type_masks`), heatmap weight 1."""
+    from vehrecon_jax.cnn.scene_crops import type_masks
+
     out = dict(data)
-    out["type_mask"] = np.eye(n_types, dtype=bool)[np.asarray(data["type"])]
+    out["type_mask"] = type_masks(data["type"], n_types)
     out["heatmap_weight"] = np.ones(len(data["images"]), np.float32)
     return out
 

@@ -96,6 +96,8 @@ class Architecture:
       preprocessing: one of :data:`PREPROCESSING`.
       head_kernel: kernel size of the heatmap head (paper default 3; the narrow configuration
         uses 1: at full resolution the 3x3 head with C_A + 4 filters is its costliest layer).
+      input_channels: 3 (RGB, the paper) or 4 (RGB and the relative-depth channel of
+        :mod:`vehrecon_jax.cnn.depth_channel`, beyond the paper).
       fc_batch_norm: batch norm between each fully connected layer and its ReLU. Without it,
         training from scratch with Adam at 1e-3 killed every ReLU of the first FC layer of the
         viewpoint branch within a few hundred steps (all pre-activations negative for every input,
@@ -112,6 +114,7 @@ class Architecture:
     preprocessing: str = "centre"
     head_kernel: int = 3
     fc_batch_norm: bool = True
+    input_channels: int = 3
 
     def __post_init__(self):
         if len(self.widths) != 5 or len(self.block_convs) != 5:
@@ -121,6 +124,8 @@ class Architecture:
             raise ValueError(f"viewpoint_levels must each divide the next, got {levels}")
         if self.preprocessing not in PREPROCESSING:
             raise ValueError(f"preprocessing must be one of {PREPROCESSING}")
+        if self.input_channels not in (3, 4):
+            raise ValueError(f"input_channels must be 3 or 4, got {self.input_channels}")
         object.__setattr__(self, "viewpoint_levels", levels)
         object.__setattr__(self, "widths", tuple(int(w) for w in self.widths))
         object.__setattr__(self, "block_convs", tuple(int(c) for c in self.block_convs))
@@ -168,7 +173,14 @@ class Outputs(NamedTuple):
 
 
 def preprocess(images: jnp.ndarray, mode: str) -> jnp.ndarray:
-    """Maps [0, 1] RGB crops to the input normalisation of ``mode`` (see :data:`PREPROCESSING`)."""
+    """Maps [0, 1] RGB crops to the input normalisation of ``mode`` (see :data:`PREPROCESSING`).
+
+    A fourth channel (the encoded relative depth ``(D + 1) / 2`` of
+    :mod:`vehrecon_jax.cnn.depth_channel`) becomes ``D = 2 x - 1`` in [-1, 1] whatever the mode.
+    """
+    if images.shape[-1] == 4:
+        rgb = preprocess(images[..., :3], mode)
+        return jnp.concatenate([rgb, 2.0 * images[..., 3:] - 1.0], axis=-1)
     if mode == "centre":
         return images - 0.5
     if mode == "torchvision":
@@ -317,7 +329,8 @@ class TypeBranch(nn.Module):
 class MultiBranchCNN(nn.Module):
     """The whole network: ``apply(variables, images, train)`` -> :class:`Outputs`.
 
-    ``images``: (B, S, S, 3) RGB in [0, 1], S divisible by 16. With ``train=True`` batch norm
+    ``images``: (B, S, S, C) RGB in [0, 1] (C = 3), or RGB and encoded relative depth (C = 4,
+    ``arch.input_channels``), S divisible by 16. With ``train=True`` batch norm
     uses batch statistics (pass ``mutable=["batch_stats"]``) and dropout needs a ``"dropout"``
     PRNG key.
     """
@@ -328,6 +341,10 @@ class MultiBranchCNN(nn.Module):
     def __call__(self, images, train: bool = False):
         if images.shape[1] % 16 or images.shape[2] % 16:
             raise ValueError(f"crop size must be divisible by 16, got {images.shape[1:3]}")
+        if images.shape[-1] != self.arch.input_channels:
+            raise ValueError(
+                f"the network takes {self.arch.input_channels} channels, got {images.shape[-1]}"
+            )
         x = preprocess(images, self.arch.preprocessing)
         features, skips = InputBranch(self.arch, name="input_branch")(x, train)
         heatmap_logits = KeypointWireframeBranch(self.arch, name="keypoint_branch")(
@@ -357,7 +374,7 @@ def init_variables(arch: Architecture, key: jax.Array, input_size: int = 224):
     costs about a minute of XLA compilation on a 2-core CPU, this takes milliseconds.
     """
     model = MultiBranchCNN(arch)
-    dummy = jax.ShapeDtypeStruct((1, input_size, input_size, 3), jnp.float32)
+    dummy = jax.ShapeDtypeStruct((1, input_size, input_size, arch.input_channels), jnp.float32)
     shapes = jax.eval_shape(lambda x: model.init(jax.random.key(0), x, train=False), dummy)
     rng = np.random.default_rng(np.asarray(jax.random.key_data(key)).astype(np.uint64))
 
@@ -374,3 +391,20 @@ def init_variables(arch: Architecture, key: jax.Array, input_size: int = 224):
         return jnp.asarray(value, dtype=leaf.dtype)
 
     return jax.tree_util.tree_map_with_path(fill, shapes)
+
+
+def with_input_channels(variables: dict, old: Architecture, channels: int) -> dict:
+    """Variables of ``old`` for an input of ``channels`` channels: the first convolution's kernel
+    gets zero weights for the added input channels, so the widened network computes exactly what
+    ``old`` computed on the RGB channels until training moves those weights (fine-tuning an RGB
+    network into an RGB + depth one)."""
+    if channels == old.input_channels:
+        return variables
+    if channels < old.input_channels:
+        raise ValueError(f"cannot narrow an input of {old.input_channels} to {channels} channels")
+    params = jax.tree_util.tree_map(lambda x: x, variables["params"])  # a copy of the dicts
+    first = params["input_branch"]["block1_conv1"]["conv"]
+    kernel = np.asarray(first["kernel"])
+    extra = np.zeros((*kernel.shape[:2], channels - kernel.shape[2], kernel.shape[3]), kernel.dtype)
+    first["kernel"] = jnp.asarray(np.concatenate([kernel, extra], axis=2))
+    return {**variables, "params": params}

@@ -8,7 +8,9 @@ makes training data in the domain of use:
 
 1. A frame by :func:`vehrecon_jax.synth.frame.make_frame` (the scene renderer of the benchmark:
    street, kerbs, buildings, trees, parked rows and traffic) from the **CAD triangles** of a
-   mesh library (the learning part of the split; never the held-out part), left view only, with
+   mesh library (the learning part of the split; never the held-out part; optionally also
+   template vehicles of :func:`vehrecon_jax.synth.vehicles.template_vehicle_library`, the
+   procedural family of the embedded default), left view only, with
    vehicles 4-60 m away, a share of them at any heading (the layout's ``free`` role) so that
    every viewpoint occurs, and the appearance randomised (:data:`~vehrecon_jax.synth.frame.
    TRAINING_LOOK`: paint colours of any hue, glass and light brightness, sun elevation and
@@ -62,6 +64,9 @@ TRAINING_KEYS = (
 )
 #: Array names of a shard: the training arrays and per-crop records.
 SHARD_KEYS = (*TRAINING_KEYS, "distance_m", "truncation", "occlusion_level", "frame")
+#: The optional array of shards rendered with ``depth_channel``: (N, S, S) uint8, the encoded
+#: relative-depth channel of :mod:`vehrecon_jax.cnn.depth_channel`.
+DEPTH_KEY = "depth"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,6 +86,11 @@ class SceneCropSettings:
       wireframe_sigma: line width of the wireframe targets, a fraction of S (the CNN config's
         ``wireframe_sigma``; keypoint blobs are drawn at training time from the positions).
       randomise: use :data:`~vehrecon_jax.synth.frame.TRAINING_LOOK` (else the benchmark's look).
+      depth_channel: also render the right view, match the pair with the pipeline's stereo
+        matcher (:func:`vehrecon_jax.stereo.disparity.compute_disparity`, default settings, after
+        the same JPEG re-compression as the left view) and store each crop's relative-depth
+        channel (:data:`DEPTH_KEY`). The right view draws from the frame's generator, so the
+        frames differ from those rendered without it.
     """
 
     crop_size: int = 64
@@ -96,6 +106,7 @@ class SceneCropSettings:
     jpeg_quality: tuple[int, int] = (30, 95)
     wireframe_sigma: float = 0.012
     randomise: bool = True
+    depth_channel: bool = False
 
     def synth_config(self):
         from vehrecon_jax.synth.frame import SynthConfig
@@ -108,8 +119,29 @@ class SceneCropSettings:
             max_along_m=self.max_distance_m,
             free_heading_probability=self.free_heading_probability,
             lidar=False,
-            right_view=False,
+            right_view=self.depth_channel,
         )
+
+
+#: ``type`` of a crop whose vehicle type is not among the network's classes (e.g. a 'sports'
+#: template vehicle for a network of CAD types): it trains keypoints, wireframe and viewpoint, and
+#: its type loss is 0 (:func:`type_masks`).
+UNKNOWN_TYPE = -1
+
+
+def type_index(fine_type: str, type_names) -> int:
+    """Index of ``fine_type`` among ``type_names``, :data:`UNKNOWN_TYPE` when it is not there."""
+    names = list(type_names)
+    return names.index(fine_type) if fine_type in names else UNKNOWN_TYPE
+
+
+def type_masks(types: np.ndarray, n_types: int) -> np.ndarray:
+    """(N, T) bool sets of admissible types: one-hot for a known type, all True for
+    :data:`UNKNOWN_TYPE` (so that -log p(set) = 0, see :func:`vehrecon_jax.cnn.train.losses`)."""
+    types = np.asarray(types)
+    masks = np.eye(n_types, dtype=bool)[np.clip(types, 0, None)]
+    masks[types == UNKNOWN_TYPE] = True
+    return masks
 
 
 def jpeg_roundtrip(image: np.ndarray, quality: int) -> np.ndarray:
@@ -135,7 +167,8 @@ def frame_crops(
     Args:
       library: list of :class:`~vehrecon_jax.synth.vehicles.VehicleModel` (CAD meshes).
       keypoints_of: VehicleModel -> (K, 3) registered keypoints in V.
-      type_names: the network's type classes; every mesh's ``fine_type`` must be among them.
+      type_names: the network's type classes; a mesh whose ``fine_type`` is not among them gets
+        the type :data:`UNKNOWN_TYPE`.
     """
     from vehrecon_jax.geometry.viewpoint import viewpoint_azimuth_numpy
     from vehrecon_jax.synth.frame import TRAINING_LOOK, FrameLook, make_frame
@@ -146,9 +179,19 @@ def frame_crops(
     config = settings.synth_config()
     look = TRAINING_LOOK if settings.randomise else FrameLook()
     frame = make_frame(rng, library, config, look)
-    image = frame.left
+    image, right = frame.left, frame.right
     if settings.jpeg_probability > 0 and rng.random() < settings.jpeg_probability:
-        image = jpeg_roundtrip(image, int(rng.integers(*settings.jpeg_quality, endpoint=True)))
+        quality = int(rng.integers(*settings.jpeg_quality, endpoint=True))
+        image = jpeg_roundtrip(image, quality)
+        right = None if right is None else jpeg_roundtrip(right, quality)
+    depth_map = None
+    if settings.depth_channel:
+        from vehrecon_jax.cnn.depth_channel import depth_from_disparity
+        from vehrecon_jax.stereo.disparity import compute_disparity
+
+        depth_map = depth_from_disparity(
+            compute_disparity(image, right), config.focal * config.baseline
+        )
     intrinsics = config.intrinsics
     _, records = frame_labels(frame, intrinsics, settings.min_visible_pixels)
     depth = frame.view_left.depth
@@ -177,8 +220,14 @@ def frame_crops(
             neighbourhood=0,
         )
         translation = np.asarray(vehicle.placement.translation, dtype=np.float64)
+        extra = {}
+        if depth_map is not None:
+            from vehrecon_jax.cnn.depth_channel import encode, relative_depth_crop
+
+            extra[DEPTH_KEY] = encode(relative_depth_crop(depth_map, box, size))
         crops.append(
             {
+                **extra,
                 "images": crop_and_resize(image, box, size),
                 "wireframe": np.round(wire * 255).astype(np.uint8),
                 "keypoints": ((image_to_crop(uv, box, size) + 0.5) / size).astype(np.float32),
@@ -186,7 +235,7 @@ def frame_crops(
                 "viewpoint": np.float32(
                     viewpoint_azimuth_numpy(translation, vehicle.placement.heading)
                 ),
-                "type": np.int32(list(type_names).index(vehicle.model.fine_type)),
+                "type": np.int32(type_index(vehicle.model.fine_type, type_names)),
                 "box_wh": np.array([box[2] - box[0], box[3] - box[1]], dtype=np.float32),
                 "distance_m": np.float32(np.hypot(*translation)),
                 "truncation": np.float32(vis.truncation),
@@ -197,24 +246,33 @@ def frame_crops(
     return crops
 
 
-def stack_crops(crops: list[dict], size: int) -> dict[str, np.ndarray]:
-    """The crops of a shard as stacked arrays (empty arrays of the right shapes when none)."""
-    if not crops:
-        n_kp = len(topo.APPEARANCE)
-        return {
-            "images": np.zeros((0, size, size, 3), np.uint8),
-            "wireframe": np.zeros((0, size, size, 4), np.uint8),
-            "keypoints": np.zeros((0, n_kp, 2), np.float32),
-            "keypoint_visible": np.zeros((0, n_kp), bool),
-            "viewpoint": np.zeros(0, np.float32),
-            "type": np.zeros(0, np.int32),
-            "box_wh": np.zeros((0, 2), np.float32),
-            "distance_m": np.zeros(0, np.float32),
-            "truncation": np.zeros(0, np.float32),
-            "occlusion_level": np.zeros(0, np.int8),
-            "frame": np.zeros(0, np.int32),
-        }
-    return {key: np.stack([c[key] for c in crops]) for key in SHARD_KEYS}
+def stack_crops(crops: list[dict], size: int, depth: bool = False) -> dict[str, np.ndarray]:
+    """The crops of a shard as stacked arrays (empty arrays of the right shapes when none);
+    with ``depth``, also :data:`DEPTH_KEY`."""
+    if crops:
+        keys = (*SHARD_KEYS, DEPTH_KEY) if depth else SHARD_KEYS
+        return {key: np.stack([c[key] for c in crops]) for key in keys}
+    empty = _empty_crops(size)
+    if depth:
+        empty[DEPTH_KEY] = np.zeros((0, size, size), np.uint8)
+    return empty
+
+
+def _empty_crops(size: int) -> dict[str, np.ndarray]:
+    n_kp = len(topo.APPEARANCE)
+    return {
+        "images": np.zeros((0, size, size, 3), np.uint8),
+        "wireframe": np.zeros((0, size, size, 4), np.uint8),
+        "keypoints": np.zeros((0, n_kp, 2), np.float32),
+        "keypoint_visible": np.zeros((0, n_kp), bool),
+        "viewpoint": np.zeros(0, np.float32),
+        "type": np.zeros(0, np.int32),
+        "box_wh": np.zeros((0, 2), np.float32),
+        "distance_m": np.zeros(0, np.float32),
+        "truncation": np.zeros(0, np.float32),
+        "occlusion_level": np.zeros(0, np.int8),
+        "frame": np.zeros(0, np.int32),
+    }
 
 
 def shard_path(folder: Path, shard: int) -> Path:
@@ -230,6 +288,7 @@ def write_shard(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
 def load_shards(folder: Path, limit: int | None = None) -> dict[str, np.ndarray]:
     """Every shard of a scene-crop folder, concatenated (in shard order); ``limit`` crops at most.
+    :data:`DEPTH_KEY` is included when every shard has it.
 
     Raises:
       InputError: the folder has no manifest or no shard, or a shard lacks an array.
@@ -248,8 +307,10 @@ def load_shards(folder: Path, limit: int | None = None) -> dict[str, np.ndarray]
             missing = [k for k in SHARD_KEYS if k not in data.files]
             if missing:
                 raise InputError(path, f"shard lacks the arrays {missing}")
-            parts.append({k: data[k] for k in SHARD_KEYS})
-    out = {k: np.concatenate([p[k] for p in parts]) for k in SHARD_KEYS}
+            keys = (*SHARD_KEYS, DEPTH_KEY) if DEPTH_KEY in data.files else SHARD_KEYS
+            parts.append({k: data[k] for k in keys})
+    keys = set.intersection(*(set(p) for p in parts))
+    out = {k: np.concatenate([p[k] for p in parts]) for k in (*SHARD_KEYS, DEPTH_KEY) if k in keys}
     if limit is not None:
         out = {k: v[:limit] for k, v in out.items()}
     return out

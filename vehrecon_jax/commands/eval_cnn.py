@@ -74,6 +74,12 @@ def run(args: argparse.Namespace) -> int:
     from vehrecon_jax.data.atomic import atomic_write_text
 
     predictor = CNNPredictor.from_weights(args.weights)
+    if predictor.needs_disparity:
+        raise InputError(
+            args.weights,
+            "takes a depth channel, which the crop renderer has no stereo for: evaluate it on "
+            "scenes (experiments/cnn_on_scenes.py)",
+        )
     cfg = predictor.meta.get("cnn_config", {})
     n_val = args.n_val if args.n_val is not None else int(cfg.get("n_val", 300))
     if n_val <= 0:

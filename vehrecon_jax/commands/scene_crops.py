@@ -11,7 +11,10 @@ truncated and occluded cars included); see :mod:`vehrecon_jax.cnn.scene_crops`. 
 
 Frame i depends only on (--seed, i, meshes, settings), so the data do not depend on
 ``--workers``; a stopped run continues with ``--resume`` (existing shards are kept, the settings
-must match). ``vehrecon train-cnn --crops OUT`` trains on the shards.
+must match). ``vehrecon train-cnn --crops OUT`` trains on the shards. ``--templates SEED`` adds
+the template vehicles of ``template_exemplars(SEED)`` to the meshes (alone, without ``--cad``, it
+renders template vehicles only); their keypoints are their vertices, a type the network lacks
+('sports' for a CAD-type network) is stored as -1 and trains no type loss.
 
     vehrecon scene-crops --cad /data/cad_split/learn --asm /data/asm_learn.npz \\
         --out /data/crops_train --frames 3000 --seed 0 --workers 2
@@ -38,7 +41,14 @@ def register(subparsers) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--cad", type=Path, nargs="+", required=True, help="CAD mesh folders")
+    parser.add_argument("--cad", type=Path, nargs="+", default=[], help="CAD mesh folders")
+    parser.add_argument(
+        "--templates",
+        type=int,
+        metavar="SEED",
+        help="also place the 36 template vehicles of template_exemplars(SEED) (the embedded "
+        "default's procedural family; the demo uses seed 12345, the template shape model seed 0)",
+    )
     parser.add_argument("--out", type=Path, required=True, help="output folder of the shards")
     parser.add_argument("--frames", type=int, default=1000, help="frames to render (default 1000)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -55,6 +65,12 @@ def register(subparsers) -> None:
     parser.add_argument("--crop-size", type=int, default=64, help="crop size S (default 64)")
     parser.add_argument(
         "--no-randomise", action="store_true", help="the benchmark's look, no randomisation"
+    )
+    parser.add_argument(
+        "--depth-channel",
+        action="store_true",
+        help="also render the right view, match it (the pipeline's SGBM) and store each crop's "
+        "relative-depth channel (for train-cnn --depth-channel)",
     )
     parser.add_argument("--registrations", type=Path, help="CAD registration cache folder")
     parser.add_argument("--resume", action="store_true", help="keep the shards already written")
@@ -82,17 +98,42 @@ class ShardJob:
             crops += frame_crops(
                 index, self.seed, self.library, self.keypoints_of, self.type_names, self.settings
             )
-        write_shard(shard_path(self.out, shard), stack_crops(crops, self.settings.crop_size))
+        arrays = stack_crops(crops, self.settings.crop_size, self.settings.depth_channel)
+        write_shard(shard_path(self.out, shard), arrays)
         return shard, len(crops)
 
 
-def _init_worker(cad, cache, type_names, settings, seed, out, frames_per_shard) -> None:
-    from vehrecon_jax.synth.vehicles import load_vehicle_library, registered_keypoints_function
+def vehicle_library(cad, template_seed):
+    """The meshes of the CAD folders, then the template vehicles of ``template_seed`` (if any)."""
+    from vehrecon_jax.synth.vehicles import load_vehicle_library, template_vehicle_library
 
+    library = load_vehicle_library(cad) if cad else []
+    if template_seed is not None:
+        library += template_vehicle_library(template_seed)
+    return library
+
+
+def keypoints_function(cache):
+    """VehicleModel -> keypoints: a template's vertices, a CAD mesh's registration (cached)."""
+    from vehrecon_jax.synth.vehicles import registered_keypoints_function, template_keypoints
+
+    registered = registered_keypoints_function(cache)
+
+    def keypoints_of(model):
+        if model.source == "" and model.name.startswith("template-"):
+            return template_keypoints(model)
+        if registered is None:
+            raise InputError("--cad", "the CAD registration (shape annotation) is unavailable")
+        return registered(model)
+
+    return keypoints_of
+
+
+def _init_worker(cad, template_seed, cache, type_names, settings, seed, out, frames_per_shard):
     global _JOB
     _JOB = ShardJob(
-        load_vehicle_library(cad),
-        registered_keypoints_function(cache),
+        vehicle_library(cad, template_seed),
+        keypoints_function(cache),
         type_names,
         settings,
         seed,
@@ -119,8 +160,8 @@ def run(args: argparse.Namespace) -> int:
 
     from vehrecon_jax.cnn.scene_crops import SceneCropSettings, shard_path
     from vehrecon_jax.data.atomic import atomic_write_text
-    from vehrecon_jax.synth.vehicles import load_vehicle_library, registered_keypoints_function
-
+    if not args.cad and args.templates is None:
+        raise InputError("--cad", "give CAD mesh folders, --templates SEED, or both")
     if args.frames < 1:
         raise InputError("--frames", f"must be >= 1, got {args.frames}")
     if args.workers < 1:
@@ -129,20 +170,25 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--frames-per-shard", f"must be >= 1, got {args.frames_per_shard}")
     if args.crop_size < 16 or args.crop_size % 16:
         raise InputError("--crop-size", f"must be a multiple of 16, got {args.crop_size}")
-    settings = SceneCropSettings(crop_size=args.crop_size, randomise=not args.no_randomise)
+    settings = SceneCropSettings(
+        crop_size=args.crop_size,
+        randomise=not args.no_randomise,
+        depth_channel=args.depth_channel,
+    )
     type_names = _type_names(args)
-    library = load_vehicle_library(args.cad)
-    unknown = sorted({m.fine_type for m in library} - set(type_names))
+    library = vehicle_library(args.cad, args.templates)
+    unknown = sorted({m.fine_type for m in library if m.source} - set(type_names))
     if unknown:
         raise InputError(args.cad[0], f"mesh types {unknown} are not among the types {type_names}")
+    untyped = sorted({m.fine_type for m in library} - set(type_names))
+    if untyped:
+        log.info("template types %s are not network types: their crops get type -1", untyped)
     out = args.out
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
     cache = args.registrations or out / "cad_keypoints"
-    keypoints_of = registered_keypoints_function(cache)
-    if keypoints_of is None:
-        raise InputError("--cad", "the CAD registration (shape annotation) is unavailable")
+    keypoints_of = keypoints_function(cache)
     for model in tqdm(library, desc="register meshes", disable=args.quiet, leave=False):
         keypoints_of(model)  # once here, so that workers only read the cache
 
@@ -154,12 +200,13 @@ def run(args: argparse.Namespace) -> int:
         "settings": dataclasses.asdict(settings),
         "type_names": list(type_names),
         "cad_folders": [str(p) for p in args.cad],
+        "template_seed": args.templates,
         "cad_models": sorted(m.name for m in library),
     }
     manifest_path = out / "manifest.json"
     if manifest_path.is_file():
         old = json.loads(manifest_path.read_text())
-        keys = ("seed", "frames_per_shard", "settings", "type_names", "cad_models")
+        keys = ("seed", "frames_per_shard", "settings", "type_names", "cad_models", "template_seed")
         # compared as JSON reads them back (tuples become lists)
         changed = [k for k in keys if old.get(k) != json.loads(json.dumps(manifest[k]))]
         if not args.resume:
@@ -184,7 +231,9 @@ def run(args: argparse.Namespace) -> int:
         pool = multiprocessing.get_context("spawn").Pool(
             args.workers,
             initializer=_init_worker,
-            initargs=(list(args.cad), cache, type_names, settings, args.seed, out, per),
+            initargs=(
+                list(args.cad), args.templates, cache, type_names, settings, args.seed, out, per
+            ),
         )
         results = pool.imap_unordered(_run_shard, todo)
     n_crops = 0

@@ -18,7 +18,14 @@ for validation, each registered to the shape topology and rendered like the temp
 on (scene renderer, CAD triangles, KITTI-style silhouette boxes, truncation and occlusion). Both
 folders must come from the learning part of the split (for DIR2 another seed, so validation
 frames are not training frames): the validation loss picks the ``best/`` weights and drives the
-learning-rate schedule, so a held-out folder there would select on the benchmark.
+learning-rate schedule, so a held-out folder there would select on the benchmark. Several
+folders may follow each flag (e.g. CAD scene crops and template-vehicle scene crops); crops of a
+type the network lacks (type -1) train everything but the type branch.
+
+``--depth-channel`` (beyond the paper) trains a network on RGB and the crop's relative depth
+from the frame's disparity map (:mod:`vehrecon_jax.cnn.depth_channel`), from scene crops rendered
+with ``scene-crops --depth-channel``; ``--init-weights`` of an RGB network of the same
+architecture starts it with zero weights on the new channel (the RGB network's outputs exactly).
 
 ``--kitti ROOT`` adds the labelled vehicles of a KITTI-layout root (``label_2``: Car, Van,
 Truck) to the training crops (:mod:`vehrecon_jax.cnn.kitti_crops`): they train the viewpoint
@@ -79,14 +86,25 @@ def register(subparsers) -> None:
     parser.add_argument("--val-cad", type=Path, help="validate on the CAD meshes in this folder")
     parser.add_argument("--registrations", type=Path, help="CAD registration cache folder")
     parser.add_argument(
-        "--crops", type=Path, help="train on the scene crops of this folder (vehrecon scene-crops)"
+        "--crops",
+        type=Path,
+        nargs="+",
+        help="train on the scene crops of these folders (vehrecon scene-crops), concatenated",
     )
-    parser.add_argument("--val-crops", type=Path, help="validate on the scene crops of this folder")
+    parser.add_argument(
+        "--val-crops", type=Path, nargs="+", help="validate on the scene crops of these folders"
+    )
     parser.add_argument(
         "--kitti", type=Path, help="also train viewpoint and type on this labelled KITTI root"
     )
     parser.add_argument(
         "--kitti-repeat", type=int, default=1, help="times each KITTI crop counts per epoch"
+    )
+    parser.add_argument(
+        "--depth-channel",
+        action="store_true",
+        help="beyond the paper: RGB plus the relative-depth channel of the crops (scene crops "
+        "rendered with scene-crops --depth-channel; [cnn] depth_channel)",
     )
     parser.add_argument("--no-resume", action="store_true", help="start afresh")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -111,6 +129,8 @@ def _cnn_config(args):
             overrides[key] = value
     if args.init_vgg19 is not None:
         overrides.update(width="vgg19", freeze_input_branch=True)
+    if getattr(args, "depth_channel", False):
+        overrides["depth_channel"] = True
     config = load_config(args.config, {"cnn": overrides} if overrides else None)
     return config
 
@@ -207,7 +227,13 @@ def run(args: argparse.Namespace) -> int:
         cfg.viewpoint_levels,
         dropout_rate=cfg.dropout_rate,
         preprocessing=preprocessing,
+        input_channels=4 if cfg.depth_channel else 3,
     )
+    if cfg.depth_channel and (args.crops is None or args.kitti is not None):
+        raise InputError(
+            "--depth-channel",
+            "needs --crops/--val-crops rendered with scene-crops --depth-channel (and no --kitti)",
+        )
     if args.init_vgg19 is not None:
         variables = init_variables(arch, jax.random.key(cfg.seed), cfg.input_size)
         variables, preprocessing = import_vgg19(args.init_vgg19, variables)
@@ -265,7 +291,12 @@ def run(args: argparse.Namespace) -> int:
             raise InputError("--init-weights", "give either --init-weights or --init-vgg19")
         from vehrecon_jax.cnn.checkpoint import load_weights
 
+        from vehrecon_jax.cnn.model import with_input_channels
+
         init_arch, variables, init_meta = load_weights(args.init_weights)
+        if dataclasses.replace(init_arch, input_channels=arch.input_channels) == arch:
+            variables = with_input_channels(variables, init_arch, arch.input_channels)
+            init_arch = arch
         if init_arch != arch or int(init_meta.get("input_size", 0)) != cfg.input_size:
             raise InputError(
                 args.init_weights,
@@ -303,39 +334,82 @@ def run(args: argparse.Namespace) -> int:
 
 
 def scene_crop_datasets(args, cfg, type_names):
-    """(train, val, provenance) from ``--crops`` / ``--val-crops`` folders of scene crops."""
-    from vehrecon_jax.cnn.scene_crops import TRAINING_KEYS, load_shards, read_manifest
+    """(train, val, provenance) from the ``--crops`` / ``--val-crops`` folders of scene crops.
+
+    Each side is the concatenation of its folders. Where some crop has the type -1 (a vehicle type
+    the network lacks), both sides carry ``type_mask`` (:func:`~vehrecon_jax.cnn.scene_crops.
+    type_masks`) and ``heatmap_weight`` 1, so such crops add no type loss.
+    """
+    from vehrecon_jax.cnn.scene_crops import (
+        DEPTH_KEY,
+        TRAINING_KEYS,
+        UNKNOWN_TYPE,
+        load_shards,
+        read_manifest,
+        type_masks,
+    )
 
     if args.crops is None or args.val_crops is None:
         raise InputError("--crops/--val-crops", "give both (training and validation crops)")
     if args.cad is not None or args.val_cad is not None:
         raise InputError("--crops", "give either --crops/--val-crops or --cad/--val-cad")
-    data, source = [], {}
-    for name, folder, limit in (
+    data, source, manifests = [], {}, {}
+    for name, folders, limit in (
         ("train", args.crops, args.n_train),  # all crops unless --n-train / --n-val
         ("val", args.val_crops, args.n_val),
     ):
-        manifest = read_manifest(folder) if (folder / "manifest.json").is_file() else {}
-        arrays = load_shards(folder, limit)
-        if tuple(manifest.get("type_names", ())) != tuple(type_names):
-            raise InputError(
-                folder / "manifest.json",
-                f"crop types {manifest.get('type_names')} differ from the shape model's "
-                f"{tuple(type_names)} (render with --asm of this shape model)",
+        parts, described = [], []
+        for folder in folders:
+            if not (folder / "manifest.json").is_file():
+                raise InputError(folder, "no manifest.json: not written by `vehrecon scene-crops`")
+            manifest = read_manifest(folder)
+            manifests.setdefault(name, []).append(manifest)
+            arrays = load_shards(folder)
+            if tuple(manifest.get("type_names", ())) != tuple(type_names):
+                raise InputError(
+                    folder / "manifest.json",
+                    f"crop types {manifest.get('type_names')} differ from the shape model's "
+                    f"{tuple(type_names)} (render with --asm of this shape model)",
+                )
+            size = arrays["images"].shape[1]
+            if size != cfg.input_size:
+                raise InputError(
+                    folder, f"crops are {size} px, the network's input {cfg.input_size}"
+                )
+            part = {k: arrays[k] for k in TRAINING_KEYS}
+            if cfg.depth_channel:
+                if DEPTH_KEY not in arrays:
+                    raise InputError(
+                        folder, "crops have no depth channel: render with scene-crops --depth-channel"
+                    )
+                part["images"] = np.concatenate([part["images"], arrays[DEPTH_KEY][..., None]], -1)
+            parts.append(part)
+            templates = manifest.get("template_seed")
+            described.append(
+                f"{len(arrays['images'])} scene crops of {folder} (seed {manifest.get('seed')}, "
+                f"{manifest.get('frames')} frames, meshes {manifest.get('cad_models')}"
+                + (f", template vehicles of seed {templates}" if templates is not None else "")
+                + ")"
             )
-        size = arrays["images"].shape[1]
-        if size != cfg.input_size:
-            raise InputError(folder, f"crops are {size} px, the network's input {cfg.input_size}")
-        data.append({k: arrays[k] for k in TRAINING_KEYS})
-        source[name] = (
-            f"{len(arrays['images'])} scene crops of {folder} (seed {manifest.get('seed')}, "
-            f"{manifest.get('frames')} frames, meshes {manifest.get('cad_models')})"
-        )
-    if set(read_manifest(args.crops)["cad_models"]) != set(
-        read_manifest(args.val_crops)["cad_models"]
-    ):
+        arrays = {k: np.concatenate([p[k] for p in parts]) for k in TRAINING_KEYS}
+        if limit is not None:
+            arrays = {k: v[:limit] for k, v in arrays.items()}
+        data.append(arrays)
+        source[name] = "; ".join(described)
+    if any(np.any(d["type"] == UNKNOWN_TYPE) for d in data):
+        for d in data:
+            d["type_mask"] = type_masks(d["type"], len(type_names))
+            d["heatmap_weight"] = np.ones(len(d["type"]), np.float32)
+
+    def meshes(side):
+        return {m for manifest in manifests[side] for m in manifest["cad_models"]}
+
+    def seeds(side):
+        return {(m["seed"], m.get("template_seed")) for m in manifests[side]}
+
+    if meshes("train") != meshes("val"):
         log.warning("training and validation crops come from different mesh sets")
-    if read_manifest(args.crops)["seed"] == read_manifest(args.val_crops)["seed"]:
+    if seeds("train") & seeds("val"):
         raise InputError("--val-crops", "has the training crops' seed: the same frames")
     return data[0], data[1], source
 

@@ -143,6 +143,37 @@ def load_vehicle_library(folders) -> list[VehicleModel]:
     return models
 
 
+def template_vehicle_library(seed: int) -> list[VehicleModel]:
+    """Renderable template vehicles, one per exemplar of
+    :func:`vehrecon_jax.shape.templates.template_exemplars` ``(seed)`` (36: the parametric
+    generator's types). A template vehicle's mesh is the shape model's triangulated surface, so
+    its vertices *are* its keypoints (:func:`template_keypoints`); ``source`` is ''."""
+    from vehrecon_jax.shape.templates import template_exemplars
+    from vehrecon_jax.shape.topology import FACES
+
+    keypoints, types = template_exemplars(seed)
+    faces = np.asarray(FACES, dtype=np.int64)
+    library = []
+    for index, (points, type_name) in enumerate(zip(keypoints, types, strict=True)):
+        vertices = np.asarray(points, dtype=np.float64)
+        library.append(
+            VehicleModel(
+                name=f"template-{type_name}-{index:02d}",
+                fine_type=type_name,
+                vertices=vertices,
+                faces=faces,
+                part=label_parts(vertices, faces),
+                source="",
+            )
+        )
+    return library
+
+
+def template_keypoints(model: VehicleModel) -> np.ndarray:
+    """(K, 3) keypoints of a template vehicle: its mesh vertices, exactly."""
+    return model.vertices
+
+
 def registered_keypoints_function(cache_dir: Path):
     """VehicleModel -> (K, 3) keypoints in V from the shape package's CAD annotation
     (:func:`vehrecon_jax.shape.annotate.annotate_mesh`, template registration), computed once per
