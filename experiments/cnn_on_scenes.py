@@ -39,10 +39,10 @@ from vehrecon_jax.cnn.infer import CNNPredictor
 from vehrecon_jax.cnn.training_data import inside_box, zbuffer_visible
 from vehrecon_jax.data.atomic import atomic_write_text
 from vehrecon_jax.data.kitti import read_calib, read_disparity_png
-from vehrecon_jax.stereo.disparity import compute_disparity
 from vehrecon_jax.eval.pose import DISTANCE_BINS_M
 from vehrecon_jax.geometry.viewpoint import viewpoint_azimuth
 from vehrecon_jax.shape.topology import APPEARANCE
+from vehrecon_jax.stereo.disparity import compute_disparity
 
 
 def angular_error_deg(a, b) -> float:

@@ -18,8 +18,6 @@ import logging
 import time
 from pathlib import Path
 
-import numpy as np
-
 from vehrecon_jax.data.atomic import atomic_write_text
 
 log = logging.getLogger(__name__)

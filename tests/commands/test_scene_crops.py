@@ -150,7 +150,9 @@ def test_train_cnn_on_several_crop_folders(tmp_path, meshes):
     args += ["--epochs", "1", "--batch-size", "4", "--input-size", "32", "--quiet"]
     assert main(args) == 0
     data = json.loads((out / "cnn.json").read_text())["training_data"]
-    n = len(load_shards(tmp_path / "train")["images"]) + len(load_shards(tmp_path / "tmpl")["images"])
+    n = len(load_shards(tmp_path / "train")["images"]) + len(
+        load_shards(tmp_path / "tmpl")["images"]
+    )
     assert data["n_train"] == n and "template vehicles of seed 5" in data["train_vehicles"]
 
 
@@ -172,8 +174,12 @@ def test_crops_of_an_unknown_type_train_no_type_loss(tmp_path, meshes):
     names = ("compact", "sedan", "SUV", "estate", "sports", "truck", "van")
     cfg = load_config(None, {"cnn": {"input_size": 32}}).cnn
     args = argparse.Namespace(
-        crops=[tmp_path / "train"], val_crops=[tmp_path / "val"], cad=None, val_cad=None,
-        n_train=None, n_val=None,
+        crops=[tmp_path / "train"],
+        val_crops=[tmp_path / "val"],
+        cad=None,
+        val_cad=None,
+        n_train=None,
+        n_val=None,
     )
     train, val, _ = scene_crop_datasets(args, cfg, names)
     unknown = train["type"] == UNKNOWN_TYPE

@@ -160,6 +160,7 @@ def run(args: argparse.Namespace) -> int:
 
     from vehrecon_jax.cnn.scene_crops import SceneCropSettings, shard_path
     from vehrecon_jax.data.atomic import atomic_write_text
+
     if not args.cad and args.templates is None:
         raise InputError("--cad", "give CAD mesh folders, --templates SEED, or both")
     if args.frames < 1:
@@ -232,7 +233,14 @@ def run(args: argparse.Namespace) -> int:
             args.workers,
             initializer=_init_worker,
             initargs=(
-                list(args.cad), args.templates, cache, type_names, settings, args.seed, out, per
+                list(args.cad),
+                args.templates,
+                cache,
+                type_names,
+                settings,
+                args.seed,
+                out,
+                per,
             ),
         )
         results = pool.imap_unordered(_run_shard, todo)

@@ -290,7 +290,6 @@ def run(args: argparse.Namespace) -> int:
         if args.init_vgg19 is not None:
             raise InputError("--init-weights", "give either --init-weights or --init-vgg19")
         from vehrecon_jax.cnn.checkpoint import load_weights
-
         from vehrecon_jax.cnn.model import with_input_channels
 
         init_arch, variables, init_meta = load_weights(args.init_weights)
@@ -380,7 +379,8 @@ def scene_crop_datasets(args, cfg, type_names):
             if cfg.depth_channel:
                 if DEPTH_KEY not in arrays:
                     raise InputError(
-                        folder, "crops have no depth channel: render with scene-crops --depth-channel"
+                        folder,
+                        "crops have no depth channel: render with scene-crops --depth-channel",
                     )
                 part["images"] = np.concatenate([part["images"], arrays[DEPTH_KEY][..., None]], -1)
             parts.append(part)
