@@ -27,6 +27,42 @@ def test_right_side_seen_when_car_heads_right():
     assert vp == pytest.approx(3 * np.pi / 2, abs=1e-5)
 
 
+# Off-axis cars (rho != 0), one per quadrant of G, worked out by hand from the picture, not from
+# the formula: which part of the car faces the camera foot.
+OFF_AXIS = [
+    # (t_x, t_y), heading, expected vartheta, why
+    ((10.0, 10.0), np.pi / 4, np.pi, "front-left, driving straight away along the ray: its back"),
+    ((10.0, 10.0), -3 * np.pi / 4, 0.0, "front-left, driving straight at the camera: its front"),
+    ((10.0, -10.0), 0.0, 3 * np.pi / 4, "front-right, heading +x: camera rear-left of it"),
+    ((-10.0, 10.0), 0.0, 7 * np.pi / 4, "rear-left, heading +x: camera front-right of it"),
+    ((-10.0, -10.0), np.pi / 2, 7 * np.pi / 4, "rear-right, heading +y: camera front-right"),
+    ((0.0, 10.0), 0.0, 3 * np.pi / 2, "beside on the left, heading +x: its right side"),
+]
+
+
+@pytest.mark.parametrize(("t", "heading", "expected", "why"), OFF_AXIS)
+def test_off_axis_views_by_hand(t, heading, expected, why):
+    for fn in (viewpoint.viewpoint_azimuth, viewpoint.viewpoint_azimuth_numpy):
+        vp = float(fn(np.array(t), heading))
+        assert abs((vp - expected + np.pi) % (2 * np.pi) - np.pi) < 1e-5, why
+
+
+@given(
+    st.floats(-np.pi, np.pi, exclude_max=True),
+    st.floats(-40, 40).filter(lambda v: abs(v) > 0.5),
+    st.floats(-40, 40),
+)
+def test_viewpoint_is_the_direction_to_the_camera_in_the_vehicle_frame(theta, x, y):
+    # an oracle by rotation instead of angle arithmetic: the camera foot seen from the vehicle,
+    # -t, rotated into V by -theta; its azimuth is the viewpoint
+    c, s_ = np.cos(theta), np.sin(theta)
+    to_camera = -np.array([x, y])
+    in_v = np.array([c * to_camera[0] + s_ * to_camera[1], -s_ * to_camera[0] + c * to_camera[1]])
+    expected = np.arctan2(in_v[1], in_v[0]) % (2 * np.pi)
+    vp = float(viewpoint.viewpoint_azimuth_numpy(np.array([x, y]), theta))
+    assert abs((vp - expected + np.pi) % (2 * np.pi) - np.pi) < 1e-9
+
+
 @given(st.floats(-np.pi, np.pi, exclude_max=True), st.floats(3, 40), st.floats(-10, 10))
 def test_heading_from_viewpoint_inverts(theta, x, y):
     t = np.array([x, y], np.float32)
