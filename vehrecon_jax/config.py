@@ -21,8 +21,9 @@ from typing import Any
 from vehrecon_jax.errors import InputError
 
 #: The CNN weights shipped in the package (``[cnn] weights = "shipped"``), trained on scene
-#: crops of the learning part of the CAD split (``data_cards/cnn_narrow_scene.md``).
-SHIPPED_CNN = Path(__file__).resolve().parent / "assets" / "cnn_narrow_scene"
+#: crops of the learning part of the CAD split and of template vehicles
+#: (``data_cards/cnn_narrow_scene_templates.md``).
+SHIPPED_CNN = Path(__file__).resolve().parent / "assets" / "cnn_narrow_scene_templates"
 
 
 def _positive(name: str, value) -> None:
@@ -235,7 +236,7 @@ class CNNConfig:
     """
 
     # "shipped" (default): the weights shipped in the package (SHIPPED_CNN,
-    # data_cards/cnn_narrow_scene.md); a folder; "" or "none": no CNN (the CNN terms fall back to
+    # data_cards/cnn_narrow_scene_templates.md); a folder; "" or "none": no CNN (the CNN terms fall back to
     # uninformative observations)
     weights: str = "shipped"
     width: str = "narrow"  # "vgg19" | "narrow"
