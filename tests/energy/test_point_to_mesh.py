@@ -46,6 +46,21 @@ def test_huber_is_quadratic_then_linear():
     assert np.isfinite(jax.grad(lambda x: huber_of_distance(x, 1.0))(0.0))
 
 
+@pytest.mark.parametrize(
+    ("d", "sigma", "expected"),
+    [
+        # by hand: d^2 while d <= sigma, else 2 sigma d - sigma^2
+        (0.2, 0.3, 0.04),  # inside: 0.2^2
+        (1.0, 0.3, 0.51),  # far beyond: 2 * 0.3 * 1.0 - 0.09 (the square would be 1.0)
+        (5.0, 0.3, 2.91),  # 2 * 0.3 * 5 - 0.09
+        (1.5, 2.0, 2.25),  # d^2 = 2.25 lies between sigma = 2 and sigma^2 = 4: still quadratic
+        (3.0, 2.0, 8.0),  # 2 * 2 * 3 - 4 (the square would be 9)
+    ],
+)
+def test_huber_by_hand_with_sigma_other_than_one(d, sigma, expected):
+    assert float(huber_of_distance(d, sigma)) == pytest.approx(expected, rel=1e-6)
+
+
 def test_zero_for_points_sampled_on_the_surface_at_the_true_state():
     obs, state = make_scene(MODEL, seed=4, noise=0.0)
     assert float(energy(state, obs, MODEL, CFG)) < 1e-4  # float32 rounding of ~1e-3 sigma
