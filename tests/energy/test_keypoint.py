@@ -40,6 +40,27 @@ def blobs_at_projections(obs, state, model, size=12, width=1.5):
     return jnp.stack(maps)
 
 
+def test_a_hand_built_blob_is_read_at_its_pixel_centre_and_nowhere_else():
+    """A 10 x 20 heatmap over the image box (100, 50, 300, 150) has 10-px pixels; pixel
+    (row 3, col 7) covers u in [170, 180), v in [80, 90), centre (175, 85), worked out by hand,
+    not with ``image_to_heatmap``. A one-pixel (or half-pixel) shift of the mapping moves the
+    reading off the blob."""
+    heat = np.zeros((10, 20), np.float32)
+    heat[3, 7] = 0.8
+    box = jnp.array([100.0, 50.0, 300.0, 150.0])
+
+    def read(u, v):
+        xy = image_to_heatmap(jnp.array([u, v]), box, heat.shape)
+        return float(bilinear_sample(jnp.asarray(heat), xy))
+
+    assert read(175.0, 85.0) == pytest.approx(0.8)
+    assert read(180.0, 85.0) == pytest.approx(0.4)  # half-way to the next pixel centre
+    assert read(175.0, 90.0) == pytest.approx(0.4)
+    assert read(185.0, 85.0) == pytest.approx(0.0, abs=1e-7)  # the neighbour's centre
+    assert read(165.0, 85.0) == pytest.approx(0.0, abs=1e-7)
+    assert read(175.0, 75.0) == pytest.approx(0.0, abs=1e-7)
+
+
 def test_bilinear_sampling_hits_pixel_centres_and_interpolates():
     heatmap = jnp.arange(12.0).reshape(3, 4)
     assert float(bilinear_sample(heatmap, jnp.array([2.0, 1.0]))) == 6.0
