@@ -120,3 +120,57 @@ def test_a_zero_margin_shifts_the_preference_from_too_large_to_too_small():
         return float(energy(closer, o, MODEL, CFG)) - float(energy(farther, o, MODEL, CFG))
 
     assert closer_minus_farther(_padded(obs, 8)) > closer_minus_farther(obs) + 0.05
+
+
+def _plain_nearest_edge_measure(pixels, edge_uv, blur_px, edge_in_side):
+    """NumPy float64, written out: min over the side's edges of d(p, segment)^2 / (2 s_e^2)."""
+    a, b = edge_uv[:, 0], edge_uv[:, 1]  # (E, 2)
+    ab = b - a
+    t = np.einsum("ned,ed->ne", pixels[:, None] - a[None], ab) / np.sum(ab**2, axis=1)
+    t = np.clip(t, 0.0, 1.0)
+    closest = a[None] + t[..., None] * ab[None]  # (N, E, 2)
+    measure = np.sum((pixels[:, None] - closest) ** 2, axis=-1) / (2 * blur_px**2)  # (N, E)
+    out = np.full((4, len(pixels)), np.inf)
+    for side in range(4):
+        members = edge_in_side[:, side]
+        if members.any():
+            out[side] = measure[:, members].min(axis=1)
+    return out
+
+
+def test_gradient_of_the_nearest_edge_measure_against_central_differences_of_the_plain_formula():
+    """The custom-JVP path (the nearest edge re-evaluated) against central differences of an
+    independent NumPy formula, not of the scan it replaces."""
+    import jax
+
+    from vehrecon_jax.energy.wireframe import nearest_edge_measure
+
+    rng = np.random.default_rng(3)
+    pixels = rng.uniform(0, 40, (25, 2))
+    edge_uv = rng.uniform(0, 40, (6, 2, 2))
+    blur = rng.uniform(1.0, 3.0, 6)
+    in_side = np.zeros((6, 4), bool)
+    in_side[np.arange(6), np.arange(6) % 4] = True
+    in_side[5, 0] = True
+    with jax.enable_x64(True):
+        value = np.asarray(nearest_edge_measure(pixels, edge_uv, blur, in_side))
+        np.testing.assert_allclose(
+            value, _plain_nearest_edge_measure(pixels, edge_uv, blur, in_side)
+        )
+
+        def total(uv):
+            m = nearest_edge_measure(jnp.asarray(pixels), uv, jnp.asarray(blur), in_side)
+            return jnp.sum(jnp.where(jnp.isfinite(m), m, 0.0))
+
+        grad = np.asarray(jax.grad(total)(jnp.asarray(edge_uv)))
+    direction = rng.normal(size=edge_uv.shape)
+    h = 1e-6
+
+    def plain_total(uv):
+        m = _plain_nearest_edge_measure(pixels, uv, blur, in_side)
+        return np.sum(np.where(np.isfinite(m), m, 0.0))
+
+    numeric = (plain_total(edge_uv + h * direction) - plain_total(edge_uv - h * direction)) / (
+        2 * h
+    )
+    assert np.sum(grad * direction) == pytest.approx(numeric, rel=1e-5)
