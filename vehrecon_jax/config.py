@@ -236,8 +236,8 @@ class CNNConfig:
     """
 
     # "shipped" (default): the weights shipped in the package (SHIPPED_CNN,
-    # data_cards/cnn_narrow_scene_templates.md); a folder; "" or "none": no CNN (the CNN terms fall back to
-    # uninformative observations)
+    # data_cards/cnn_narrow_scene_templates.md); a folder; "" or "none": no CNN (the CNN terms
+    # fall back to uninformative observations)
     weights: str = "shipped"
     width: str = "narrow"  # "vgg19" | "narrow"
     input_size: int = 224
