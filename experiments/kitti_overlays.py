@@ -70,9 +70,11 @@ def main() -> None:
     parser.add_argument("--asm", default="")
     parser.add_argument("--cnn-weights", default="")
     parser.add_argument("--out", type=Path, default=REPO / "docs" / "pipeline")
+    parser.add_argument("--seed", type=int, default=0, help="the run's seed (frame keys follow it)")
     args = parser.parse_args()
     config = load_config(
         overrides={
+            "seed": args.seed,
             "energy": {"variant": args.variant},
             "shape": {"asm_path": args.asm},
             "cnn": {"weights": args.cnn_weights},
