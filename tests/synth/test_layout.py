@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from vehrecon_jax.synth.layout import _separated, footprint, place_vehicles, sample_street
@@ -12,6 +12,7 @@ DIMS = [(4.3, 1.8, 1.5), (3.7, 1.7, 1.5), (5.2, 2.0, 1.9)]
 HALF_FOV = float(np.arctan2(621, 721.5377))
 
 
+@example(seed=3380)
 @given(seed=st.integers(0, 10_000))
 def test_placements_are_apart_in_range_and_in_view(seed):
     rng = np.random.default_rng(seed)
@@ -26,12 +27,14 @@ def test_placements_are_apart_in_range_and_in_view(seed):
         assert bearings.min() <= HALF_FOV and bearings.max() >= -HALF_FOV
         for j in range(i):
             assert _separated(polygons[i], polygons[j], 0.29)
-        # headings follow the traffic direction of the role (road direction psi, +-10 deg)
+        # headings follow the traffic direction of the role (road direction psi): the jitter is
+        # Gaussian with sigma <= 3 deg, so +-20 deg (6.7 sigma) bounds it; +-10 deg (3.3 sigma)
+        # failed for one car in about a thousand (seed 3380: a parked car 10.1 deg off)
         along = np.cos(p.heading - street.psi)
         if p.role in ("parked_right", "ahead"):
-            assert along > np.cos(np.deg2rad(10))
+            assert along > np.cos(np.deg2rad(20))
         else:
-            assert along < -np.cos(np.deg2rad(10))
+            assert along < -np.cos(np.deg2rad(20))
 
 
 def test_roles_sit_in_their_strips():
