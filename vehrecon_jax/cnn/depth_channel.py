@@ -62,9 +62,14 @@ def relative_depth_crop(
     return crop_and_resize(relative, box, size).astype(np.float32)  # (H, W) in, (S, S) out
 
 
+def network_input(channel: np.ndarray) -> np.ndarray:
+    """``D`` in [-1, 1] -> the network's input value ``(D + 1) / 2`` in [0, 1], float32."""
+    return ((np.clip(channel, -1.0, 1.0) + 1.0) / 2.0).astype(np.float32)
+
+
 def encode(channel: np.ndarray) -> np.ndarray:
-    """``D`` in [-1, 1] -> uint8 ``round(255 (D + 1) / 2)``."""
-    return np.round(255.0 * (np.clip(channel, -1.0, 1.0) + 1.0) / 2.0).astype(np.uint8)
+    """``D`` in [-1, 1] -> uint8 ``round(255 (D + 1) / 2)`` (:func:`network_input` in bytes)."""
+    return np.round(255.0 * network_input(channel)).astype(np.uint8)
 
 
 def depth_crops(disparity, boxes, size: int, focal_baseline: float) -> np.ndarray:

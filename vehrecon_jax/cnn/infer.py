@@ -196,10 +196,10 @@ class CNNPredictor:
             return rgb
         if disparity is None or focal_baseline is None:
             raise InputError("cnn", "this network takes a depth channel: give the disparity map")
-        from vehrecon_jax.cnn.depth_channel import depth_crops
+        from vehrecon_jax.cnn.depth_channel import depth_crops, network_input
 
         depth = depth_crops(disparity, boxes, self.input_size, focal_baseline)
-        return np.concatenate([rgb, ((depth + 1.0) / 2.0)[..., None].astype(np.float32)], -1)
+        return np.concatenate([rgb, network_input(depth)[..., None]], -1)
 
     def predict(
         self,
