@@ -24,6 +24,7 @@ COMMANDS = (
     "train_cnn",
     "eval_cnn",
     "reconstruct",
+    "learn_weights",
     "evaluate",
     "bench",
     "demo",

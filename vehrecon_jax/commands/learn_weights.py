@@ -1,0 +1,538 @@
+"""``vehrecon learn-weights``: the relative weights of the energy terms, learned on rendered scenes.
+
+Per round: every frame of ``--root`` is reconstructed with the current weights (the sampler's
+estimates are the hard negatives); each estimate matched to a ground-truth label (IoU >= 0.5)
+gives the vehicle's true state (the label's pose in the frame's ground frame, the estimate's
+shape coefficients), and :func:`vehrecon_jax.inference.wrong_states.draw_wrong_states` draws wrong
+states around it. The unweighted terms of the truth and of every wrong state come from one
+vmapped pass per frame. Then :func:`vehrecon_jax.energy.weight_learning.fit_weights` learns the
+weights on all rounds' vehicles so far, and the next round runs the sampler with them.
+
+Outputs, beside ``--out`` (a TOML config with the learned ``[energy]`` weights, usable as
+``--config`` of ``reconstruct`` and ``experiments/ablation.py``):
+
+- ``OUT.report.json``: weights per round, bootstrap mean / std / 2.5-97.5 % per term, the
+  fraction of vehicles whose truth beats all its wrong states under the paper's and the learned
+  weights, the sampler's pose errors per round, the frames and CAD models learned from;
+- ``OUT.png``: the weights with their bootstrap intervals beside the paper's;
+- ``OUT.cache/round<r>/<frame>.npz``: per-frame terms (``--resume`` keeps them).
+
+Only rendered scenes of the learning part: ``--held-out split.json`` (of
+``experiments/cad_split.py``) refuses a root that shows any held-out CAD model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import io
+import json
+import logging
+import shlex
+import sys
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from vehrecon_jax.config import VARIANTS
+from vehrecon_jax.errors import InputError
+
+log = logging.getLogger(__name__)
+
+#: The energy weight fields, by term name (both shape priors share ``w_shape``).
+WEIGHT_FIELDS = {
+    "3d": "w_3d",
+    "keypoint": "w_keypoint",
+    "wireframe": "w_wireframe",
+    "position": "w_position",
+    "orientation": "w_orientation",
+    "shape": "w_shape",
+    "shape_mean": "w_shape",
+}
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "learn-weights",
+        help="learn the relative weights of the energy terms on rendered scenes",
+        description="Learn the energy's term weights (the paper's future work) by ranking each "
+        "vehicle's true state against wrong ones (perturbed poses, front/back flips, the "
+        "sampler's own estimates): a convex softmax ranking loss, rounds of fresh hard "
+        "negatives, bootstrap intervals. Use rendered scenes of the learning part only.",
+    )
+    parser.add_argument("--root", type=Path, required=True, help="KITTI-layout scenes with labels")
+    parser.add_argument("--out", type=Path, required=True, help="output TOML (weights.toml)")
+    parser.add_argument(
+        "--variant", choices=VARIANTS, default="full", help="energy variant (default full)"
+    )
+    parser.add_argument("--config", type=Path, help="TOML config (defaults: the paper's values)")
+    parser.add_argument("--cnn-weights", help='CNN weights folder, "shipped" or "none"')
+    parser.add_argument("--asm", help="shape model asset (overrides [shape].asm_path)")
+    parser.add_argument(
+        "--detector", default="labels", help="stereo | labels (default: labels, the GT boxes)"
+    )
+    parser.add_argument("--frames", help="comma-separated frame ids (default: all)")
+    parser.add_argument("--max-frames", type=int, help="the first N frames only")
+    parser.add_argument("--rounds", type=int, default=2, help="rounds of hard negatives (2)")
+    parser.add_argument(
+        "--per-kind", type=int, default=12, help="wrong states drawn per kind and vehicle (12)"
+    )
+    parser.add_argument("--bootstrap", type=int, default=200, help="bootstrap resamples (200)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the draws and the sampler")
+    parser.add_argument(
+        "--held-out",
+        type=Path,
+        help="split.json of experiments/cad_split.py: refuse scenes with a held-out CAD model",
+    )
+    parser.add_argument("--resume", action="store_true", help="keep the cached frames")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(run=run)
+
+
+def resolve_config(args: argparse.Namespace):
+    from vehrecon_jax.config import load_config
+
+    overrides: dict = {"energy": {"variant": args.variant}, "detect": {"source": args.detector}}
+    if args.cnn_weights is not None:
+        overrides["cnn"] = {"weights": args.cnn_weights}
+    if args.asm is not None:
+        overrides["shape"] = {"asm_path": args.asm}
+    overrides["seed"] = args.seed
+    return load_config(args.config, overrides)
+
+
+# -- the split ------------------------------------------------------------------------------------
+
+
+def scene_models(root: Path) -> dict[str, list[str]]:
+    """CAD model names of the vehicles of every frame (``vehicles/<id>.json`` of ``synth``)."""
+    from vehrecon_jax.data.kitti import KittiDataset
+
+    dataset = KittiDataset(root)
+    models = {}
+    for frame_id in dataset.frame_ids():
+        path = dataset.root / "vehicles" / f"{frame_id}.json"
+        if not path.is_file():
+            continue
+        records = json.loads(path.read_text()).get("vehicles", [])
+        models[frame_id] = [str(r.get("cad_model", "")) for r in records]
+    return models
+
+
+def check_split(root: Path, split_path: Path) -> None:
+    """Raises InputError when a frame of ``root`` shows a model of the split's held-out part."""
+    try:
+        split = json.loads(split_path.read_text())
+        held_out = {entry["model"] for entry in split["benchmark"]}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InputError(split_path, f"not a split.json of experiments/cad_split.py: {exc}") from exc
+    models = scene_models(root)
+    if not models:
+        raise InputError(root, "no vehicles/<id>.json records: cannot check the split")
+    for frame_id, names in models.items():
+        clash = sorted(set(names) & held_out)
+        if clash:
+            raise InputError(
+                root / "vehicles" / f"{frame_id}.json",
+                f"shows held-out CAD model(s) {clash} of {split_path}: learn on the learning part",
+            )
+
+
+# -- one frame ------------------------------------------------------------------------------------
+
+
+def frame_seed(seed: int, round_index: int, frame_id: str) -> int:
+    return (zlib.crc32(f"{seed}/{round_index}/{frame_id}".encode()) & 0x7FFFFFFF)
+
+
+def frame_terms(reconstructor, frame, config, round_index: int, per_kind: int, terms_fn):
+    """Reconstructs one frame and returns the arrays of its matched vehicles (a dict), or None
+    when no estimate matches a label."""
+    import jax
+
+    from vehrecon_jax.commands.reconstruct import frame_key
+    from vehrecon_jax.eval.matching import match_by_iou
+    from vehrecon_jax.geometry.label_pose import label_pose_to_state
+    from vehrecon_jax.inference.wrong_states import (
+        draw_wrong_states,
+        pose_errors,
+        with_states,
+    )
+
+    left, right = frame.load_stereo()
+    calib = frame.load_calib()
+    labels = [
+        label for label in frame.load_labels() if label.type in config.detect.label_types
+    ]
+    key = jax.random.fold_in(frame_key(config.seed, frame.id), round_index)
+    result = reconstructor.reconstruct_frame(left, right, calib, key=key, labels=labels)
+    if not result.estimates or not labels:
+        return None
+    boxes = np.array([e.detection.box for e in result.estimates])
+    pairs = match_by_iou(boxes, np.array([label.bbox for label in labels]))
+    if not pairs:
+        return None
+    rng = np.random.default_rng(frame_seed(config.seed, round_index, frame.id))
+    rig = calib.rig
+    rows, observations, candidates, errors = [], [], [], []
+    for estimate_index, label_index, _ in pairs:
+        estimate = result.estimates[estimate_index]
+        label = labels[label_index]
+        t_true, theta_true = label_pose_to_state(
+            result.layout.frame, rig, label.location, label.rotation_y
+        )
+        shape = np.asarray(estimate.state.shape, dtype=np.float64)
+        wrong = draw_wrong_states(rng, t_true, theta_true, shape, per_kind)
+        t_est = np.asarray(estimate.state.translation, dtype=np.float64)
+        h_est = float(estimate.state.heading)
+        # the sampler's estimate and its front/back twin: the hard negatives
+        wrong = with_states(
+            wrong, [t_est, t_est], [h_est, h_est + np.pi], [shape, shape], t_true, theta_true
+        )
+        position_error, heading_error = pose_errors(t_est, h_est, t_true, theta_true)
+        errors.append((float(position_error), float(heading_error)))
+        rows.append(label_index)
+        observations.append(result.observations[estimate_index])
+        candidates.append((t_true, theta_true, shape, wrong))
+    truth, wrong_values = terms_fn(observations, candidates)
+    return {
+        "label_rows": np.array(rows),
+        "truth_terms": truth,
+        "wrong_terms": wrong_values,
+        "wrong_mask": np.stack([c[3].wrong for c in candidates]),
+        "wrong_kind": np.stack([c[3].kind for c in candidates]),
+        "estimate_errors": np.array(errors).reshape(-1, 2),
+    }
+
+
+def make_terms_fn(reconstructor):
+    """``terms_fn(observations, candidates) -> (truth (V, K), wrong (V, J, K))``: the unweighted
+    terms of every vehicle's true and wrong states, one jitted vmap over vehicles x states per
+    frame (observations padded to the sampler's buckets, so it compiles once per bucket)."""
+    import jax
+
+    from vehrecon_jax.energy.total import active_terms, energy_terms
+    from vehrecon_jax.inference.batching import (
+        OBSERVATION_PAD_VALUES,
+        OBSERVATION_VARIABLE_AXES,
+        bucket_size,
+        stack_padded,
+    )
+    from vehrecon_jax.state import VehicleState
+
+    model, cfg, smc = reconstructor.model, reconstructor.energy_config, reconstructor.config.smc
+    names = active_terms(cfg)
+
+    def stacked(state, obs):
+        values = energy_terms(state, obs, model, cfg)
+        return jax.numpy.stack([values[name] for name in names], axis=-1)
+
+    per_vehicle = jax.vmap(stacked, in_axes=(0, None))
+    batched = jax.jit(jax.vmap(per_vehicle, in_axes=(0, 0)))
+
+    def terms_fn(observations, candidates):
+        batch, n_vehicles = stack_padded(
+            observations,
+            OBSERVATION_VARIABLE_AXES,
+            smc.point_buckets,
+            smc.vehicle_buckets,
+            OBSERVATION_PAD_VALUES,
+        )
+        n_padded = bucket_size(n_vehicles, smc.vehicle_buckets)
+        translation, heading, shape = [], [], []
+        for t_true, theta_true, shape_true, wrong in candidates:
+            translation.append(np.concatenate([np.asarray(t_true)[None], wrong.translation]))
+            heading.append(np.concatenate([[theta_true], wrong.heading]))
+            shape.append(np.concatenate([shape_true[None], wrong.shape]))
+        pad = n_padded - n_vehicles
+        translation = np.stack(translation + [translation[0]] * pad)
+        heading = np.stack(heading + [heading[0]] * pad)
+        shape = np.stack(shape + [shape[0]] * pad)
+        states = VehicleState.create(translation, heading, shape)
+        values = np.asarray(jax.device_get(batched(states, batch)), dtype=np.float64)[:n_vehicles]
+        return values[:, 0], values[:, 1:]
+
+    return terms_fn, names
+
+
+# -- rounds ---------------------------------------------------------------------------------------
+
+
+def _save_npz(path: Path, arrays: dict) -> None:
+    from vehrecon_jax.data.atomic import atomic_write_bytes
+
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def run_round(args, config, frames, round_index: int, cache: Path) -> dict:
+    """Reconstructs every frame with ``config`` and caches its terms; returns the frames'
+    arrays by id (frames that failed are logged and skipped, see the report)."""
+    from tqdm import tqdm
+
+    from vehrecon_jax.pipeline import Reconstructor, load_cnn
+
+    folder = cache / f"round{round_index}"
+    folder.mkdir(parents=True, exist_ok=True)
+    todo = [f for f in frames if not (args.resume and (folder / f"{f.id}.npz").is_file())]
+    arrays, failures = {}, {}
+    if todo:
+        reconstructor = Reconstructor(config, cnn=load_cnn(config))
+        terms_fn, _ = make_terms_fn(reconstructor)
+        bar = tqdm(todo, desc=f"round {round_index}", unit="frame", disable=args.no_progress)
+        for frame in bar:
+            try:
+                data = frame_terms(reconstructor, frame, config, round_index, args.per_kind, terms_fn)
+            except InputError as exc:
+                failures[frame.id] = str(exc)
+                log.warning("frame %s: %s", frame.id, exc)
+                continue
+            if data is None:
+                data = {"empty": np.array(True)}
+            _save_npz(folder / f"{frame.id}.npz", data)
+    for frame in frames:
+        path = folder / f"{frame.id}.npz"
+        if path.is_file():
+            with np.load(path) as loaded:
+                if "empty" not in loaded:
+                    arrays[frame.id] = {k: loaded[k] for k in loaded.files}
+    return {"arrays": arrays, "failures": failures}
+
+
+def pooled_problem(rounds: list[dict]):
+    """The ranking problem of every vehicle of every round (wrong states padded to one J)."""
+    from vehrecon_jax.energy.weight_learning import make_problem
+
+    entries = [a for r in rounds for a in r["arrays"].values()]
+    groups = [
+        f"{frame_id}/{row}"
+        for r in rounds
+        for frame_id, a in r["arrays"].items()
+        for row in a["label_rows"]
+    ]
+    if not entries:
+        raise InputError(None, "no vehicle of the scenes matched a label: nothing to learn from")
+    j = max(e["wrong_terms"].shape[1] for e in entries)
+    truth, wrong, mask, kind = [], [], [], []
+    for e in entries:
+        pad = j - e["wrong_terms"].shape[1]
+        truth.append(e["truth_terms"])
+        wrong.append(np.pad(e["wrong_terms"], ((0, 0), (0, pad), (0, 0))))
+        mask.append(np.pad(e["wrong_mask"], ((0, 0), (0, pad))))
+        kind.append(np.pad(e["wrong_kind"], ((0, 0), (0, pad)), constant_values=-1))
+    problem = make_problem(np.concatenate(truth), np.concatenate(wrong), np.concatenate(mask))
+    return problem, np.concatenate(kind), np.array(groups)
+
+
+def weights_config(config, names, weights):
+    """``config`` with the energy weights of ``names`` set to ``weights``."""
+    values = {}
+    for name, value in zip(names, weights, strict=True):
+        values[WEIGHT_FIELDS[name]] = float(value)
+    return dataclasses.replace(config, energy=dataclasses.replace(config.energy, **values))
+
+
+def sampler_summary(round_data: dict) -> dict:
+    """Pose errors of the round's sampler estimates on the learning scenes."""
+    errors = [a["estimate_errors"] for a in round_data["arrays"].values()]
+    if not errors:
+        return {"vehicles": 0}
+    errors = np.concatenate(errors)
+    position, heading = errors[:, 0], errors[:, 1]
+    return {
+        "vehicles": int(len(errors)),
+        "median_position_m": float(np.median(position)),
+        "median_heading_deg": float(np.median(heading)),
+        "t75_percent": float(100 * np.mean(position < 0.75)),
+        "theta5_percent": float(100 * np.mean(heading < 5)),
+        "t75_theta5_percent": float(100 * np.mean((position < 0.75) & (heading < 5))),
+        "flips_above_90deg": int(np.sum(heading > 90)),
+    }
+
+
+def win_rates(problem, kind, weights) -> dict:
+    """Per kind of wrong state: the fraction the truth beats (lower energy) under ``weights``."""
+    from vehrecon_jax.inference.wrong_states import KINDS
+
+    gaps = np.einsum("njk,k->nj", problem.gaps, np.asarray(weights, dtype=np.float64))
+    out = {}
+    for index, name in enumerate((*KINDS, "sampler")):
+        selected = problem.mask & (kind == index)
+        if selected.any():
+            out[name] = float(np.mean(gaps[selected] > 0))
+    return out
+
+
+def weights_toml(names, weights, report: dict, command: str) -> str:
+    lines = [
+        "# Energy term weights learned by `vehrecon learn-weights` (docs/results.md, learned",
+        "# weights). Use as --config of `vehrecon reconstruct` or experiments/ablation.py.",
+        f"# command: {command}",
+        f"# variant learned: {report['variant']}; {report['vehicles']} vehicles of "
+        f"{report['frames']} frames of {report['root']}",
+        "# bootstrap over vehicles (mean +- std, 2.5-97.5 %):",
+    ]
+    for name in names:
+        b = report["bootstrap"].get(name)
+        if b:
+            lines.append(
+                f"#   {name}: {b['mean']:.3f} +- {b['std']:.3f} [{b['p2.5']:.3f}, {b['p97.5']:.3f}]"
+            )
+    lines += ["# Re-learn whenever the CNN, the shape model or a term changes.", "", "[energy]"]
+    written = set()
+    for name, value in zip(names, weights, strict=True):
+        field = WEIGHT_FIELDS[name]
+        if field not in written:
+            lines.append(f"{field} = {float(value):.6g}")
+            written.add(field)
+    return "\n".join(lines) + "\n"
+
+
+def weights_figure(path: Path, names, report: dict, command: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from vehrecon_jax.data.atomic import atomic_write_bytes
+
+    learned = np.array([report["weights"][n] for n in names])
+    lo = np.array([report["bootstrap"].get(n, {}).get("p2.5", w) for n, w in zip(names, learned)])
+    hi = np.array([report["bootstrap"].get(n, {}).get("p97.5", w) for n, w in zip(names, learned)])
+    x = np.arange(len(names))
+    fig, ax = plt.subplots(figsize=(1.2 * len(names) + 2, 3.6))
+    ax.bar(x - 0.2, np.ones(len(names)), width=0.4, label="paper (all 1)", color="0.75")
+    ax.bar(x + 0.2, learned, width=0.4, label="learned", color="tab:blue")
+    ax.errorbar(x + 0.2, learned, yerr=[learned - lo, hi - learned], fmt="none", color="k",
+                capsize=3, label="bootstrap 2.5-97.5 %")
+    ax.set_xticks(x, names)
+    ax.set_ylabel("relative weight (mean 1)")
+    ax.set_title(f"{report['variant']}: {report['vehicles']} vehicles, {report['frames']} frames",
+                 fontsize=9)
+    ax.legend(fontsize=8)
+    fig.text(0.01, 0.005, command[:160], fontsize=5, color="0.4")
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=130)
+    plt.close(fig)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def run(args: argparse.Namespace) -> int:
+    from vehrecon_jax.data.atomic import atomic_write_text
+    from vehrecon_jax.data.kitti import KittiDataset
+    from vehrecon_jax.energy.total import active_terms
+    from vehrecon_jax.energy.weight_learning import (
+        bootstrap_weights,
+        fit_weights,
+        truth_wins,
+    )
+    from vehrecon_jax.pipeline import energy_config_for
+
+    if args.rounds < 1 or args.per_kind < 1 or args.bootstrap < 0:
+        raise InputError(None, "--rounds and --per-kind must be >= 1, --bootstrap >= 0")
+    if args.detector not in ("labels", "stereo"):
+        raise InputError(None, f"--detector must be labels or stereo, got {args.detector!r}")
+    command = shlex.join(["vehrecon", "learn-weights", *sys.argv[2:]]) if sys.argv[1:2] == [
+        "learn-weights"
+    ] else shlex.join(["vehrecon", *sys.argv[1:]])
+    if args.held_out is not None:
+        check_split(args.root, args.held_out)
+    config = resolve_config(args)
+    dataset = KittiDataset(args.root)
+    ids = args.frames.split(",") if args.frames else dataset.frame_ids()
+    ids = ids[: args.max_frames] if args.max_frames else ids
+    frames = [f for f in dataset.frames(ids) if f.has_labels]
+    if not frames:
+        raise InputError(args.root, "no frame with label_2/<id>.txt: nothing to learn from")
+    has_cnn = config.cnn.enabled
+    names = active_terms(energy_config_for(config.energy, has_cnn))
+    cache = args.out.with_name(args.out.name + ".cache")
+    started = time.perf_counter()
+
+    rounds, fits, current = [], [], config
+    for round_index in range(args.rounds):
+        round_started = time.perf_counter()
+        rounds.append(run_round(args, current, frames, round_index, cache))
+        problem, kind, groups = pooled_problem(rounds)
+        fit = fit_weights(problem)
+        fits.append(
+            {
+                "round": round_index,
+                "sampler_weights": {n: float(getattr(current.energy, WEIGHT_FIELDS[n])) for n in names},
+                "sampler_on_learning_scenes": sampler_summary(rounds[-1]),
+                "weights": dict(zip(names, map(float, fit.weights), strict=True)),
+                "temperature": fit.temperature,
+                "loss": fit.loss,
+                "converged": fit.converged,
+                "vehicles_pooled": int(problem.gaps.shape[0]),
+                "seconds": time.perf_counter() - round_started,
+            }
+        )
+        log.info("round %d: weights %s", round_index, fits[-1]["weights"])
+        current = weights_config(config, names, fit.weights)
+
+    draws = bootstrap_weights(problem, args.bootstrap, args.seed, groups=groups) if args.bootstrap else None
+    bootstrap = {}
+    if draws is not None and len(draws):
+        for k, name in enumerate(names):
+            column = draws[:, k]
+            bootstrap[name] = {
+                "mean": float(column.mean()),
+                "std": float(column.std(ddof=1)) if len(column) > 1 else 0.0,
+                "p2.5": float(np.percentile(column, 2.5)),
+                "p97.5": float(np.percentile(column, 97.5)),
+            }
+    paper = np.ones(len(names))
+    models = scene_models(args.root)
+    used = sorted({m for f in frames for m in models.get(f.id, [])})
+    report = {
+        "command": command,
+        "root": str(args.root),
+        "variant": args.variant,
+        "detector": args.detector,
+        "terms": list(names),
+        "weights": dict(zip(names, map(float, fit.weights), strict=True)),
+        "informative": dict(zip(names, map(bool, fit.informative), strict=True)),
+        "temperature": fit.temperature,
+        "bootstrap": bootstrap,
+        "bootstrap_resamples": int(0 if draws is None else len(draws)),
+        "vehicles": int(len(set(groups))),
+        "vehicle_rows": int(problem.gaps.shape[0]),
+        "wrong_states": int(problem.mask.sum()),
+        "frames": len(frames),
+        "frame_ids": [f.id for f in frames],
+        "cad_models": used,
+        "truth_beats_all_wrong": {
+            "paper": float(np.mean(truth_wins(problem, paper))),
+            "learned": float(np.mean(truth_wins(problem, fit.weights))),
+        },
+        "truth_beats_wrong_by_kind": {
+            "paper": win_rates(problem, kind, paper),
+            "learned": win_rates(problem, kind, fit.weights),
+        },
+        "rounds": fits,
+        "failures": {k: v for r in rounds for k, v in r["failures"].items()},
+        "cnn_weights": config.cnn.weights_path or None,
+        "shape_model": config.shape.asm_path or "default (package asset)",
+        "seconds": time.perf_counter() - started,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out, weights_toml(names, fit.weights, report, command))
+    report_path = args.out.with_name(args.out.name + ".report.json")
+    atomic_write_text(report_path, json.dumps(report, indent=1) + "\n")
+    weights_figure(args.out.with_suffix(".png"), names, report, command)
+    print(f"learned weights ({report['vehicles']} vehicles, {report['seconds']:.0f} s):")
+    for name in names:
+        b = bootstrap.get(name, {})
+        spread = f" +- {b['std']:.3f}" if b else ""
+        print(f"  {WEIGHT_FIELDS[name]:14s} {report['weights'][name]:.3f}{spread}")
+    print(
+        "truth below every wrong state: paper %.1f %%, learned %.1f %%"
+        % tuple(100 * report["truth_beats_all_wrong"][k] for k in ("paper", "learned"))
+    )
+    print(f"wrote {args.out}, {report_path}, {args.out.with_suffix('.png')}")
+    return 0
