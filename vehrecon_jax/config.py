@@ -448,6 +448,30 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
     return from_dict(Config, data, path)
 
 
+#: The relative weights of the energy terms, the fields ``--energy-weights`` may set.
+WEIGHT_FIELDS = ("w_3d", "w_keypoint", "w_wireframe", "w_position", "w_orientation", "w_shape")
+
+
+def energy_weights_overrides(path: str | Path) -> dict:
+    """``{"energy": {w_*: value}}`` read from the ``[energy]`` section of a weights file (e.g.
+    the output of ``vehrecon learn-weights``); anything else in the file is an error, so that a
+    weights file cannot change a run's variant, sampler or data unnoticed."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "energy weights file does not exist")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(path, f"not valid TOML: {exc}") from None
+    energy = data.get("energy")
+    if set(data) != {"energy"} or not isinstance(energy, dict) or not energy:
+        raise InputError(path, "an energy weights file holds an [energy] section only")
+    extra = sorted(set(energy) - set(WEIGHT_FIELDS))
+    if extra:
+        raise InputError(path, f"[energy] may set only {', '.join(WEIGHT_FIELDS)}; got {extra}")
+    return {"energy": dict(energy)}
+
+
 def to_dict(config) -> dict:
     return dataclasses.asdict(config)
 

@@ -41,16 +41,12 @@ from vehrecon_jax.errors import InputError
 
 log = logging.getLogger(__name__)
 
-#: The energy weight fields, by term name (both shape priors share ``w_shape``).
-WEIGHT_FIELDS = {
-    "3d": "w_3d",
-    "keypoint": "w_keypoint",
-    "wireframe": "w_wireframe",
-    "position": "w_position",
-    "orientation": "w_orientation",
-    "shape": "w_shape",
-    "shape_mean": "w_shape",
-}
+
+def _field(term: str) -> str:
+    """The config field of a term's weight (imported late: ``--help`` needs no JAX)."""
+    from vehrecon_jax.energy.total import WEIGHT_FIELD
+
+    return WEIGHT_FIELD[term]
 
 
 def register(subparsers) -> None:
@@ -127,7 +123,9 @@ def check_split(root: Path, split_path: Path) -> None:
         split = json.loads(split_path.read_text())
         held_out = {entry["model"] for entry in split["benchmark"]}
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise InputError(split_path, f"not a split.json of experiments/cad_split.py: {exc}") from exc
+        raise InputError(
+            split_path, f"not a split.json of experiments/cad_split.py: {exc}"
+        ) from exc
     models = scene_models(root)
     if not models:
         raise InputError(root, "no vehicles/<id>.json records: cannot check the split")
@@ -144,7 +142,7 @@ def check_split(root: Path, split_path: Path) -> None:
 
 
 def frame_seed(seed: int, round_index: int, frame_id: str) -> int:
-    return (zlib.crc32(f"{seed}/{round_index}/{frame_id}".encode()) & 0x7FFFFFFF)
+    return zlib.crc32(f"{seed}/{round_index}/{frame_id}".encode()) & 0x7FFFFFFF
 
 
 def frame_terms(reconstructor, frame, config, round_index: int, per_kind: int, terms_fn):
@@ -163,9 +161,7 @@ def frame_terms(reconstructor, frame, config, round_index: int, per_kind: int, t
 
     left, right = frame.load_stereo()
     calib = frame.load_calib()
-    labels = [
-        label for label in frame.load_labels() if label.type in config.detect.label_types
-    ]
+    labels = [label for label in frame.load_labels() if label.type in config.detect.label_types]
     key = jax.random.fold_in(frame_key(config.seed, frame.id), round_index)
     result = reconstructor.reconstruct_frame(left, right, calib, key=key, labels=labels)
     if not result.estimates or not labels:
@@ -285,7 +281,9 @@ def run_round(args, config, frames, round_index: int, cache: Path) -> dict:
         bar = tqdm(todo, desc=f"round {round_index}", unit="frame", disable=args.no_progress)
         for frame in bar:
             try:
-                data = frame_terms(reconstructor, frame, config, round_index, args.per_kind, terms_fn)
+                data = frame_terms(
+                    reconstructor, frame, config, round_index, args.per_kind, terms_fn
+                )
             except InputError as exc:
                 failures[frame.id] = str(exc)
                 log.warning("frame %s: %s", frame.id, exc)
@@ -331,7 +329,7 @@ def weights_config(config, names, weights):
     """``config`` with the energy weights of ``names`` set to ``weights``."""
     values = {}
     for name, value in zip(names, weights, strict=True):
-        values[WEIGHT_FIELDS[name]] = float(value)
+        values[_field(name)] = float(value)
     return dataclasses.replace(config, energy=dataclasses.replace(config.energy, **values))
 
 
@@ -384,7 +382,7 @@ def weights_toml(names, weights, report: dict, command: str) -> str:
     lines += ["# Re-learn whenever the CNN, the shape model or a term changes.", "", "[energy]"]
     written = set()
     for name, value in zip(names, weights, strict=True):
-        field = WEIGHT_FIELDS[name]
+        field = _field(name)
         if field not in written:
             lines.append(f"{field} = {float(value):.6g}")
             written.add(field)
@@ -400,18 +398,27 @@ def weights_figure(path: Path, names, report: dict, command: str) -> None:
     from vehrecon_jax.data.atomic import atomic_write_bytes
 
     learned = np.array([report["weights"][n] for n in names])
-    lo = np.array([report["bootstrap"].get(n, {}).get("p2.5", w) for n, w in zip(names, learned)])
-    hi = np.array([report["bootstrap"].get(n, {}).get("p97.5", w) for n, w in zip(names, learned)])
+    pairs = list(zip(names, learned, strict=True))
+    lo = np.array([report["bootstrap"].get(n, {}).get("p2.5", w) for n, w in pairs])
+    hi = np.array([report["bootstrap"].get(n, {}).get("p97.5", w) for n, w in pairs])
     x = np.arange(len(names))
     fig, ax = plt.subplots(figsize=(1.2 * len(names) + 2, 3.6))
     ax.bar(x - 0.2, np.ones(len(names)), width=0.4, label="paper (all 1)", color="0.75")
     ax.bar(x + 0.2, learned, width=0.4, label="learned", color="tab:blue")
-    ax.errorbar(x + 0.2, learned, yerr=[learned - lo, hi - learned], fmt="none", color="k",
-                capsize=3, label="bootstrap 2.5-97.5 %")
+    ax.errorbar(
+        x + 0.2,
+        learned,
+        yerr=[learned - lo, hi - learned],
+        fmt="none",
+        color="k",
+        capsize=3,
+        label="bootstrap 2.5-97.5 %",
+    )
     ax.set_xticks(x, names)
     ax.set_ylabel("relative weight (mean 1)")
-    ax.set_title(f"{report['variant']}: {report['vehicles']} vehicles, {report['frames']} frames",
-                 fontsize=9)
+    ax.set_title(
+        f"{report['variant']}: {report['vehicles']} vehicles, {report['frames']} frames", fontsize=9
+    )
     ax.legend(fontsize=8)
     fig.text(0.01, 0.005, command[:160], fontsize=5, color="0.4")
     fig.tight_layout()
@@ -436,9 +443,11 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(None, "--rounds and --per-kind must be >= 1, --bootstrap >= 0")
     if args.detector not in ("labels", "stereo"):
         raise InputError(None, f"--detector must be labels or stereo, got {args.detector!r}")
-    command = shlex.join(["vehrecon", "learn-weights", *sys.argv[2:]]) if sys.argv[1:2] == [
-        "learn-weights"
-    ] else shlex.join(["vehrecon", *sys.argv[1:]])
+    command = (
+        shlex.join(["vehrecon", "learn-weights", *sys.argv[2:]])
+        if sys.argv[1:2] == ["learn-weights"]
+        else shlex.join(["vehrecon", *sys.argv[1:]])
+    )
     if args.held_out is not None:
         check_split(args.root, args.held_out)
     config = resolve_config(args)
@@ -462,7 +471,7 @@ def run(args: argparse.Namespace) -> int:
         fits.append(
             {
                 "round": round_index,
-                "sampler_weights": {n: float(getattr(current.energy, WEIGHT_FIELDS[n])) for n in names},
+                "sampler_weights": {n: float(getattr(current.energy, _field(n))) for n in names},
                 "sampler_on_learning_scenes": sampler_summary(rounds[-1]),
                 "weights": dict(zip(names, map(float, fit.weights), strict=True)),
                 "temperature": fit.temperature,
@@ -475,7 +484,11 @@ def run(args: argparse.Namespace) -> int:
         log.info("round %d: weights %s", round_index, fits[-1]["weights"])
         current = weights_config(config, names, fit.weights)
 
-    draws = bootstrap_weights(problem, args.bootstrap, args.seed, groups=groups) if args.bootstrap else None
+    draws = (
+        bootstrap_weights(problem, args.bootstrap, args.seed, groups=groups)
+        if args.bootstrap
+        else None
+    )
     bootstrap = {}
     if draws is not None and len(draws):
         for k, name in enumerate(names):
@@ -529,10 +542,11 @@ def run(args: argparse.Namespace) -> int:
     for name in names:
         b = bootstrap.get(name, {})
         spread = f" +- {b['std']:.3f}" if b else ""
-        print(f"  {WEIGHT_FIELDS[name]:14s} {report['weights'][name]:.3f}{spread}")
+        print(f"  {_field(name):14s} {report['weights'][name]:.3f}{spread}")
+    wins = report["truth_beats_all_wrong"]
     print(
-        "truth below every wrong state: paper %.1f %%, learned %.1f %%"
-        % tuple(100 * report["truth_beats_all_wrong"][k] for k in ("paper", "learned"))
+        f"truth below every wrong state: paper {100 * wins['paper']:.1f} %, "
+        f"learned {100 * wins['learned']:.1f} %"
     )
     print(f"wrote {args.out}, {report_path}, {args.out.with_suffix('.png')}")
     return 0

@@ -24,7 +24,13 @@ from pathlib import Path
 import jax
 from tqdm import tqdm
 
-from vehrecon_jax.config import VARIANTS, Config, dumps_toml, load_config
+from vehrecon_jax.config import (
+    VARIANTS,
+    Config,
+    dumps_toml,
+    energy_weights_overrides,
+    load_config,
+)
 from vehrecon_jax.data.atomic import atomic_write_text
 from vehrecon_jax.data.kitti import Frame, KittiDataset, format_label
 from vehrecon_jax.energy.total import active_terms
@@ -54,6 +60,12 @@ def register(subparsers) -> None:
         help='CNN weights folder, "shipped" (the package\'s) or "none" (overrides [cnn].weights)',
     )
     parser.add_argument("--asm", help="shape model asset (overrides [shape].asm_path)")
+    parser.add_argument(
+        "--energy-weights",
+        type=Path,
+        help="TOML of [energy] w_* weights (e.g. experiments/configs/learned_weights.toml, the "
+        "output of `vehrecon learn-weights`) over the config's",
+    )
     parser.add_argument("--seed", type=int, help="PRNG seed (overrides the config's)")
     parser.add_argument("--resume", action="store_true", help="skip frames already written")
     parser.add_argument("--pictures", action="store_true", help="also write overlays (PNG)")
@@ -93,6 +105,10 @@ def resolve_config(args: argparse.Namespace) -> Config:
         overrides.setdefault("shape", {})["asm_path"] = args.asm
     if args.seed is not None:
         overrides["seed"] = args.seed
+    if getattr(args, "energy_weights", None) is not None:
+        overrides.setdefault("energy", {}).update(
+            energy_weights_overrides(args.energy_weights)["energy"]
+        )
     return load_config(args.config, overrides)
 
 

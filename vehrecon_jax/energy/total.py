@@ -53,7 +53,8 @@ VARIANT_TERMS = {
     "full_refine": ("3d", "keypoint", "wireframe", "position", "orientation", "shape"),
 }
 
-_WEIGHT_FIELD = {
+#: The config field of each term's weight.
+WEIGHT_FIELD = {
     "3d": "w_3d",
     "keypoint": "w_keypoint",
     "wireframe": "w_wireframe",
@@ -71,7 +72,7 @@ def active_terms(cfg) -> tuple[str, ...]:
 
 def weight(cfg, name: str) -> float:
     """Relative weight of term ``name``."""
-    return getattr(cfg, _WEIGHT_FIELD[name])
+    return getattr(cfg, WEIGHT_FIELD[name])
 
 
 def energy_terms(state: VehicleState, obs: Observation, model: ShapeModel, cfg) -> dict:

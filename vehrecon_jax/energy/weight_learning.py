@@ -14,10 +14,10 @@ is the mean negative log-probability that the softmax of ``-E`` picks the truth 
 vehicle's states (``m_ij`` masks unused slots), plus a weak pull towards equal weights and a
 small ridge that keeps ``u`` finite when the truth wins everywhere. :func:`fit_weights` solves it
 on gaps divided by each term's typical gap (:func:`scale_gaps`), so "equal" there means every
-term's typical gap counts alike, and the regularisers treat terms of different units alike. Every part is convex in
-``u``, so L-BFGS-B with the bounds ``u >= 0`` finds the global minimum. The weights are
-``w = K u / sum(u)`` (mean 1, like the paper's all-ones, so that the sampler's particle weights
-keep their scale) and ``tau = sum(u) / K``.
+term's typical gap counts alike, and the regularisers treat terms of different units alike.
+Every part is convex in ``u``, so L-BFGS-B with the bounds ``u >= 0`` finds the global minimum.
+The weights are ``w = K u / sum(u)`` (mean 1, like the paper's all-ones, so that the sampler's
+particle weights keep their scale) and ``tau = sum(u) / K``.
 
 A term whose gaps are all zero (e.g. the shape prior, when every state of a vehicle shares the
 shape coefficients) carries no information on its weight: :func:`fit_weights` leaves it out and
@@ -92,7 +92,9 @@ def make_problem(truth_terms, wrong_terms, mask) -> RankingProblem:
     return RankingProblem(gaps, mask)
 
 
-def ranking_loss(u, problem: RankingProblem, spread: float = DEFAULT_SPREAD, l2: float = DEFAULT_L2):
+def ranking_loss(
+    u, problem: RankingProblem, spread: float = DEFAULT_SPREAD, l2: float = DEFAULT_L2
+):
     """``L(u)`` of the module docstring and its gradient (float64)."""
     u = np.asarray(u, dtype=np.float64)
     margins = -np.einsum("njk,k->nj", problem.gaps, u)  # -u . Delta

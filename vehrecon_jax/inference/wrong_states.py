@@ -61,8 +61,12 @@ def pose_errors(translation, heading, true_translation, true_heading):
     return position, heading_error
 
 
-def is_wrong(position_error_m, heading_error_deg, min_position_m=MIN_POSITION_M,
-             min_heading_deg=MIN_HEADING_DEG):
+def is_wrong(
+    position_error_m,
+    heading_error_deg,
+    min_position_m=MIN_POSITION_M,
+    min_heading_deg=MIN_HEADING_DEG,
+):
     """True where a state is at least ``min_position_m`` or ``min_heading_deg`` from the truth."""
     return (np.asarray(position_error_m) >= min_position_m) | (
         np.asarray(heading_error_deg) >= min_heading_deg
@@ -115,8 +119,9 @@ def draw_wrong_states(
     )
 
 
-def with_states(states: WrongStates, translation, heading, shape, true_translation,
-                true_heading) -> WrongStates:
+def with_states(
+    states: WrongStates, translation, heading, shape, true_translation, true_heading
+) -> WrongStates:
     """``states`` with extra states appended (kind ``len(KINDS)``), e.g. the sampler's own
     estimates as hard negatives; their ``wrong`` flag is computed like the drawn ones'."""
     translation = np.asarray(translation, dtype=np.float64).reshape(-1, 2)
