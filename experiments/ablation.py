@@ -57,7 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from vehrecon_jax import cli
-from vehrecon_jax.config import VARIANTS, dumps_toml, load_config
+from vehrecon_jax.config import VARIANTS, dumps_toml, energy_weights_overrides, load_config
 from vehrecon_jax.data.atomic import atomic_write_bytes, atomic_write_text
 from vehrecon_jax.energy.total import active_terms
 from vehrecon_jax.errors import InputError
@@ -122,6 +122,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         type=Path,
         help="TOML overrides applied on top of every variant's config (e.g. a smaller [smc])",
     )
+    parser.add_argument(
+        "--energy-weights",
+        type=Path,
+        help="[energy] w_* weights file for every variant run (e.g. the output of `vehrecon "
+        "learn-weights`, experiments/configs/learned_weights.toml)",
+    )
     parser.add_argument("--asm", help="shape model asset for every variant")
     parser.add_argument("--cnn-weights", help="CNN weights folder for every variant")
     parser.add_argument(
@@ -157,6 +163,10 @@ def variant_config(variant: str, args: argparse.Namespace):
             raise InputError(args.config, "[energy].variant is set per variant by the ablation")
     if args.detector:
         overrides.setdefault("detect", {})["source"] = args.detector
+    if getattr(args, "energy_weights", None) is not None:
+        overrides.setdefault("energy", {}).update(
+            energy_weights_overrides(args.energy_weights)["energy"]
+        )
     if args.asm:
         overrides.setdefault("shape", {})["asm_path"] = args.asm
     if args.cnn_weights is not None:

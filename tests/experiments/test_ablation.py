@@ -191,3 +191,16 @@ def test_main_reconstructs_identical_variants_once(ablation, results, tmp_path, 
     calls.clear()
     assert ablation.main([*argv, "--rerun-identical", "--variants", "base,base_k_w"]) == 0
     assert calls == ["base", "base_k_w"]
+
+
+def test_energy_weights_apply_to_every_variant(ablation, tmp_path):
+    weights = tmp_path / "w.toml"
+    weights.write_text("[energy]\nw_3d = 2.5\nw_wireframe = 0.25\n")
+    args = ablation.parse_args(
+        ["--root", "r", "--out", "o", "--energy-weights", str(weights), "--cnn-weights", "c"]
+    )
+    for variant in ("full", "base_k_w"):
+        config = ablation.variant_config(variant, args)
+        assert config.energy.variant == variant
+        assert (config.energy.w_3d, config.energy.w_wireframe) == (2.5, 0.25)
+        assert config.energy.w_keypoint == 1.0

@@ -22,8 +22,13 @@ def test_config_loads_and_names_its_variant(variant):
     assert config.smc.refine is (variant == "full_refine")
 
 
+#: Weights files of ``vehrecon learn-weights`` (tests/experiments/test_learned_weights.py).
+LEARNED_WEIGHTS = ("learned_weights", "learned_weights_base_k_w")
+
+
 def test_one_config_per_variant_and_nothing_else():
-    assert sorted(p.stem for p in CONFIGS.glob("*.toml")) == sorted(VARIANTS)
+    stems = sorted(p.stem for p in CONFIGS.glob("*.toml"))
+    assert stems == sorted(VARIANTS + LEARNED_WEIGHTS)
 
 
 @pytest.mark.parametrize("variant", VARIANTS)

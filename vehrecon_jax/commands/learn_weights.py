@@ -402,7 +402,7 @@ def weights_figure(path: Path, names, report: dict, command: str) -> None:
     lo = np.array([report["bootstrap"].get(n, {}).get("p2.5", w) for n, w in pairs])
     hi = np.array([report["bootstrap"].get(n, {}).get("p97.5", w) for n, w in pairs])
     x = np.arange(len(names))
-    fig, ax = plt.subplots(figsize=(1.2 * len(names) + 2, 3.6))
+    fig, (ax, ax_gap) = plt.subplots(1, 2, figsize=(2.4 * len(names) + 3, 3.8))
     ax.bar(x - 0.2, np.ones(len(names)), width=0.4, label="paper (all 1)", color="0.75")
     ax.bar(x + 0.2, learned, width=0.4, label="learned", color="tab:blue")
     ax.errorbar(
@@ -417,9 +417,19 @@ def weights_figure(path: Path, names, report: dict, command: str) -> None:
     ax.set_xticks(x, names)
     ax.set_ylabel("relative weight (mean 1)")
     ax.set_title(
-        f"{report['variant']}: {report['vehicles']} vehicles, {report['frames']} frames", fontsize=9
+        f"{report['variant']}: {report['vehicles']} vehicles, {report['frames']} frames",
+        fontsize=9,
     )
     ax.legend(fontsize=8)
+    weighted = report["typical_weighted_gap"]
+    for offset, key, colour in ((-0.2, "paper", "0.75"), (0.2, "learned", "tab:blue")):
+        values = [max(weighted[key][n], 1e-6) for n in names]
+        ax_gap.bar(x + offset, values, width=0.4, label=key, color=colour)
+    ax_gap.set_yscale("log")
+    ax_gap.set_xticks(x, names)
+    ax_gap.set_ylabel("weight x median |E_k(wrong) - E_k(truth)|")
+    ax_gap.set_title("how much each term decides", fontsize=9)
+    ax_gap.legend(fontsize=8)
     fig.text(0.01, 0.005, command[:160], fontsize=5, color="0.4")
     fig.tight_layout()
     buffer = io.BytesIO()
@@ -435,6 +445,7 @@ def run(args: argparse.Namespace) -> int:
     from vehrecon_jax.energy.weight_learning import (
         bootstrap_weights,
         fit_weights,
+        scale_gaps,
         truth_wins,
     )
     from vehrecon_jax.pipeline import energy_config_for
@@ -500,6 +511,7 @@ def run(args: argparse.Namespace) -> int:
                 "p97.5": float(np.percentile(column, 97.5)),
             }
     paper = np.ones(len(names))
+    typical = np.where(fit.informative, scale_gaps(problem), 0.0)
     models = scene_models(args.root)
     used = sorted({m for f in frames for m in models.get(f.id, [])})
     report = {
@@ -510,6 +522,12 @@ def run(args: argparse.Namespace) -> int:
         "terms": list(names),
         "weights": dict(zip(names, map(float, fit.weights), strict=True)),
         "informative": dict(zip(names, map(bool, fit.informative), strict=True)),
+        # median |E_k(wrong) - E_k(truth)|: the paper's all-ones weigh each term by it
+        "typical_gap": dict(zip(names, map(float, typical), strict=True)),
+        "typical_weighted_gap": {
+            "paper": dict(zip(names, map(float, typical), strict=True)),
+            "learned": dict(zip(names, map(float, typical * fit.weights), strict=True)),
+        },
         "temperature": fit.temperature,
         "bootstrap": bootstrap,
         "bootstrap_resamples": int(0 if draws is None else len(draws)),
@@ -539,10 +557,15 @@ def run(args: argparse.Namespace) -> int:
     atomic_write_text(report_path, json.dumps(report, indent=1) + "\n")
     weights_figure(args.out.with_suffix(".png"), names, report, command)
     print(f"learned weights ({report['vehicles']} vehicles, {report['seconds']:.0f} s):")
+    print(f"  {'':14s} {'weight':>15s} {'typical gap':>12s} {'x weight':>9s}")
     for name in names:
         b = bootstrap.get(name, {})
         spread = f" +- {b['std']:.3f}" if b else ""
-        print(f"  {_field(name):14s} {report['weights'][name]:.3f}{spread}")
+        weighted = report["typical_weighted_gap"]["learned"][name]
+        print(
+            f"  {_field(name):14s} {report['weights'][name]:7.3f}{spread:8s} "
+            f"{report['typical_gap'][name]:12.4g} {weighted:9.4g}"
+        )
     wins = report["truth_beats_all_wrong"]
     print(
         f"truth below every wrong state: paper {100 * wins['paper']:.1f} %, "

@@ -16,8 +16,9 @@ small ridge that keeps ``u`` finite when the truth wins everywhere. :func:`fit_w
 on gaps divided by each term's typical gap (:func:`scale_gaps`), so "equal" there means every
 term's typical gap counts alike, and the regularisers treat terms of different units alike.
 Every part is convex in ``u``, so L-BFGS-B with the bounds ``u >= 0`` finds the global minimum.
-The weights are ``w = K u / sum(u)`` (mean 1, like the paper's all-ones, so that the sampler's
-particle weights keep their scale) and ``tau = sum(u) / K``.
+The weights are ``w = K u / sum(u)`` and ``tau = sum(u) / K``: the sampler picks its seeds by
+rank, so only the ratios of the weights matter to it; mean 1 keeps them comparable with the
+paper's all-ones (and keeps the energy's scale for the gradient refinement of Full+refine).
 
 A term whose gaps are all zero (e.g. the shape prior, when every state of a vehicle shares the
 shape coefficients) carries no information on its weight: :func:`fit_weights` leaves it out and

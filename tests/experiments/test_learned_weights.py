@@ -1,0 +1,55 @@
+"""The committed learned weights: weights-only files, made by the committed reports, and learned
+on scenes of the learning part of the CAD split only (issue 22)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tests.experiments.scripts import load_script
+from vehrecon_jax.config import WEIGHT_FIELDS, energy_weights_overrides
+from vehrecon_jax.energy.total import WEIGHT_FIELD
+from vehrecon_jax.shape.cad import list_cad_models
+
+REPO = Path(__file__).resolve().parents[2]
+#: config file -> the report of the run that made it (docs/results/learned_weights/)
+LEARNED = {
+    "learned_weights": "full",
+    "learned_weights_base_k_w": "base_k_w",
+}
+
+
+def _report(variant: str) -> dict:
+    path = REPO / "docs" / "results" / "learned_weights" / f"{variant}.toml.report.json"
+    return json.loads(path.read_text())
+
+
+@pytest.mark.parametrize("name", sorted(LEARNED))
+def test_config_holds_the_reported_weights(name):
+    weights = energy_weights_overrides(REPO / "experiments" / "configs" / f"{name}.toml")["energy"]
+    report = _report(LEARNED[name])
+    assert report["variant"] == LEARNED[name]
+    assert set(weights) <= set(WEIGHT_FIELDS)
+    for term, value in report["weights"].items():
+        assert weights[WEIGHT_FIELD[term]] == pytest.approx(value, rel=1e-5)
+        assert value >= 0
+    informative = [report["weights"][t] for t, used in report["informative"].items() if used]
+    assert sum(informative) / len(informative) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("variant", sorted(set(LEARNED.values())))
+def test_learned_on_the_learning_part_only(variant, shared_data):
+    """Every CAD model of the learning scenes is in the learning part of the documented split
+    (experiments/cad_split.py on ../shared/data/cad); the benchmark's frames show held-out
+    models only, so no frame of it can be among them either."""
+    split = load_script("cad_split").split_models(list_cad_models(shared_data / "cad"))
+    learn = {e.model_id for e in split["learn"]}
+    held_out = {e.model_id for e in split["benchmark"]}
+    report = _report(variant)
+    used = set(report["cad_models"])
+    assert used, "the report lists no CAD model"
+    assert not used & held_out
+    assert used <= learn
+    assert report["vehicles"] >= 50
