@@ -38,6 +38,7 @@ import numpy as np
 
 from vehrecon_jax.config import VARIANTS
 from vehrecon_jax.errors import InputError
+from vehrecon_jax.inference.wrong_states import MIN_HEADING_DEG, MIN_POSITION_M
 
 log = logging.getLogger(__name__)
 
@@ -77,6 +78,18 @@ def register(subparsers) -> None:
     )
     parser.add_argument("--bootstrap", type=int, default=200, help="bootstrap resamples (200)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the draws and the sampler")
+    parser.add_argument(
+        "--min-position-m",
+        type=float,
+        default=MIN_POSITION_M,
+        help=f"a state this far from the truth is wrong (default {MIN_POSITION_M})",
+    )
+    parser.add_argument(
+        "--min-heading-deg",
+        type=float,
+        default=MIN_HEADING_DEG,
+        help=f"... or this far in heading (default {MIN_HEADING_DEG})",
+    )
     parser.add_argument(
         "--held-out",
         type=Path,
@@ -198,6 +211,8 @@ def frame_terms(reconstructor, frame, config, round_index: int, per_kind: int, t
         "truth_terms": truth,
         "wrong_terms": wrong_values,
         "wrong_mask": np.stack([c[3].wrong for c in candidates]),
+        "wrong_position_error": np.stack([c[3].position_error for c in candidates]),
+        "wrong_heading_error": np.stack([c[3].heading_error for c in candidates]),
         "wrong_kind": np.stack([c[3].kind for c in candidates]),
         "estimate_errors": np.array(errors).reshape(-1, 2),
     }
@@ -300,9 +315,11 @@ def run_round(args, config, frames, round_index: int, cache: Path) -> dict:
     return {"arrays": arrays, "failures": failures}
 
 
-def pooled_problem(rounds: list[dict]):
-    """The ranking problem of every vehicle of every round (wrong states padded to one J)."""
+def pooled_problem(rounds: list[dict], min_position_m: float, min_heading_deg: float):
+    """The ranking problem of every vehicle of every round (wrong states padded to one J); a
+    state is wrong when it is ``min_position_m`` or ``min_heading_deg`` from the truth."""
     from vehrecon_jax.energy.weight_learning import make_problem
+    from vehrecon_jax.inference.wrong_states import is_wrong
 
     entries = [a for r in rounds for a in r["arrays"].values()]
     groups = [
@@ -319,7 +336,10 @@ def pooled_problem(rounds: list[dict]):
         pad = j - e["wrong_terms"].shape[1]
         truth.append(e["truth_terms"])
         wrong.append(np.pad(e["wrong_terms"], ((0, 0), (0, pad), (0, 0))))
-        mask.append(np.pad(e["wrong_mask"], ((0, 0), (0, pad))))
+        wrong_mask = is_wrong(
+            e["wrong_position_error"], e["wrong_heading_error"], min_position_m, min_heading_deg
+        )
+        mask.append(np.pad(wrong_mask, ((0, 0), (0, pad))))
         kind.append(np.pad(e["wrong_kind"], ((0, 0), (0, pad)), constant_values=-1))
     problem = make_problem(np.concatenate(truth), np.concatenate(wrong), np.concatenate(mask))
     return problem, np.concatenate(kind), np.array(groups)
@@ -477,7 +497,7 @@ def run(args: argparse.Namespace) -> int:
     for round_index in range(args.rounds):
         round_started = time.perf_counter()
         rounds.append(run_round(args, current, frames, round_index, cache))
-        problem, kind, groups = pooled_problem(rounds)
+        problem, kind, groups = pooled_problem(rounds, args.min_position_m, args.min_heading_deg)
         fit = fit_weights(problem)
         fits.append(
             {
@@ -519,6 +539,7 @@ def run(args: argparse.Namespace) -> int:
         "root": str(args.root),
         "variant": args.variant,
         "detector": args.detector,
+        "wrong_if": {"position_m": args.min_position_m, "heading_deg": args.min_heading_deg},
         "terms": list(names),
         "weights": dict(zip(names, map(float, fit.weights), strict=True)),
         "informative": dict(zip(names, map(bool, fit.informative), strict=True)),

@@ -4,11 +4,11 @@
 This module draws the wrong ones, in the ground frame G (whose origin is the foot of the camera
 centre, so a state's translation is also the direction of its viewing ray):
 
-- ``position``: the true heading, the position moved 0.5-2.5 m in a uniform direction;
-- ``along_ray``: moved 0.5-2.5 m towards or away from the camera (stereo's typical error);
-- ``heading``: the true position, the heading turned by 10-90 deg either way;
+- ``position``: the true heading, the position moved 0.3-2.5 m in a uniform direction;
+- ``along_ray``: moved 0.3-2.5 m towards or away from the camera (stereo's typical error);
+- ``heading``: the true position, the heading turned by 4-60 deg either way;
 - ``flip``: turned by 180 deg, position jittered by N(0, 0.2 m);
-- ``mixed``: position moved by N(0, 0.6 m) per axis and heading by N(0, 20 deg).
+- ``mixed``: position moved by N(0, 0.5 m) per axis and heading by N(0, 10 deg).
 
 Every state keeps the shape coefficients it is given (the energy's shape prior then has no say
 between them). A drawn state counts as wrong only when it is at least ``min_position_m`` or
@@ -24,10 +24,12 @@ import numpy as np
 
 #: Kinds of wrong states, in the order :func:`draw_wrong_states` returns them.
 KINDS = ("position", "along_ray", "heading", "flip", "mixed")
-#: A state this far from the truth (or ``MIN_HEADING_DEG``) is wrong: the t75 / theta5
-#: thresholds of the evaluation lie inside, so a state that fails them by a clear margin is wrong.
-MIN_POSITION_M = 0.5
-MIN_HEADING_DEG = 10.0
+#: A state this far from the truth (or ``MIN_HEADING_DEG``) is wrong. Close to the evaluation's
+#: finer thresholds (t25-t75, theta5), so that the learned weights keep the precision those
+#: count: with 0.5 m / 10 deg the weights learned on the learning scenes traded 5 points of
+#: theta5 for position (docs/results.md, learned weights).
+MIN_POSITION_M = 0.3
+MIN_HEADING_DEG = 4.0
 
 
 class WrongStates(NamedTuple):
@@ -37,6 +39,7 @@ class WrongStates(NamedTuple):
       translation: (J, 2), heading: (J,), shape: (J, n_s) the states.
       kind: (J,) int, index into :data:`KINDS` (``len(KINDS)`` for states added by the caller,
         e.g. the sampler's estimates).
+      position_error: (J,) metres, heading_error: (J,) degrees, to the truth.
       wrong: (J,) bool, :func:`is_wrong` of each state.
     """
 
@@ -44,6 +47,8 @@ class WrongStates(NamedTuple):
     heading: np.ndarray
     shape: np.ndarray
     kind: np.ndarray
+    position_error: np.ndarray
+    heading_error: np.ndarray
     wrong: np.ndarray
 
 
@@ -87,24 +92,24 @@ def draw_wrong_states(
     translations, headings = [], []
 
     angle = rng.uniform(0, 2 * np.pi, n)
-    radius = rng.uniform(0.5, 2.5, n)
+    radius = rng.uniform(0.3, 2.5, n)
     translations.append(t0 + radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], -1))
     headings.append(np.full(n, true_heading))
 
     ray = t0 / max(np.linalg.norm(t0), 1e-9)
-    along = rng.uniform(0.5, 2.5, n) * rng.choice([-1.0, 1.0], n)
+    along = rng.uniform(0.3, 2.5, n) * rng.choice([-1.0, 1.0], n)
     translations.append(t0 + along[:, None] * ray)
     headings.append(np.full(n, true_heading))
 
-    turn = np.radians(rng.uniform(10.0, 90.0, n)) * rng.choice([-1.0, 1.0], n)
+    turn = np.radians(rng.uniform(4.0, 60.0, n)) * rng.choice([-1.0, 1.0], n)
     translations.append(np.repeat(t0[None], n, axis=0))
     headings.append(true_heading + turn)
 
     translations.append(t0 + rng.normal(0.0, 0.2, (n, 2)))
     headings.append(np.full(n, true_heading + np.pi))
 
-    translations.append(t0 + rng.normal(0.0, 0.6, (n, 2)))
-    headings.append(true_heading + np.radians(rng.normal(0.0, 20.0, n)))
+    translations.append(t0 + rng.normal(0.0, 0.5, (n, 2)))
+    headings.append(true_heading + np.radians(rng.normal(0.0, 10.0, n)))
 
     translation = np.concatenate(translations)
     heading = wrap(np.concatenate(headings))
@@ -115,6 +120,8 @@ def draw_wrong_states(
         heading=heading,
         shape=np.repeat(shape[None], len(heading), axis=0),
         kind=kind,
+        position_error=position_error,
+        heading_error=heading_error,
         wrong=is_wrong(position_error, heading_error),
     )
 
@@ -135,5 +142,7 @@ def with_states(
         heading=np.concatenate([states.heading, wrap(heading)]),
         shape=np.concatenate([states.shape, shape]),
         kind=np.concatenate([states.kind, np.full(len(heading), len(KINDS))]),
+        position_error=np.concatenate([states.position_error, position_error]),
+        heading_error=np.concatenate([states.heading_error, heading_error]),
         wrong=np.concatenate([states.wrong, is_wrong(position_error, heading_error)]),
     )
