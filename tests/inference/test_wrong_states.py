@@ -56,7 +56,6 @@ def test_draw_kinds_and_distances(seed, x, y, heading, n):
     for name in ("position", "along_ray"):
         assert np.all((position[by[name]] >= 0.3 - 1e-9) & (position[by[name]] <= 2.5 + 1e-9))
         np.testing.assert_allclose(heading_error[by[name]], 0.0, atol=1e-9)
-        assert np.all(states.wrong[by[name]])
     # along the viewing ray: the offset is parallel to t0 (the camera's foot is G's origin)
     offsets = states.translation[by["along_ray"]] - t0
     cross = offsets[:, 0] * t0[1] - offsets[:, 1] * t0[0]
@@ -64,7 +63,6 @@ def test_draw_kinds_and_distances(seed, x, y, heading, n):
     # heading turns: 4-60 deg at the true position
     assert np.all(heading_error[by["heading"]] >= 4 - 1e-6)
     assert np.all(heading_error[by["heading"]] <= 60 + 1e-6)
-    assert np.all(states.wrong[by["heading"]])
     np.testing.assert_allclose(position[by["heading"]], 0.0, atol=1e-12)
     # flips: 180 deg
     np.testing.assert_allclose(heading_error[by["flip"]], 180.0, atol=1e-6)

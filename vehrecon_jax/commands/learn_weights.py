@@ -95,9 +95,36 @@ def register(subparsers) -> None:
         type=Path,
         help="split.json of experiments/cad_split.py: refuse scenes with a held-out CAD model",
     )
+    parser.add_argument(
+        "--candidates",
+        type=_alphas,
+        default=(0.5, 1.0),
+        help="steps alpha in (0, 1] from the config's weights towards the fitted ones, each "
+        "run by the sampler on the scenes; the best qualifying one (or the config's own "
+        "weights) is written (default 0.5,1)",
+    )
+    parser.add_argument(
+        "--max-loss-points",
+        type=float,
+        default=2.0,
+        help="a candidate may lose at most this many points of t75 and theta5 on the scenes "
+        "against the config's weights (default 2)",
+    )
     parser.add_argument("--resume", action="store_true", help="keep the cached frames")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(run=run)
+
+
+def _alphas(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}"
+        ) from None
+    if not values or any(not 0 < v <= 1 for v in values):
+        raise argparse.ArgumentTypeError(f"every alpha must lie in (0, 1], got {text!r}")
+    return values
 
 
 def resolve_config(args: argparse.Namespace):
@@ -158,9 +185,12 @@ def frame_seed(seed: int, round_index: int, frame_id: str) -> int:
     return zlib.crc32(f"{seed}/{round_index}/{frame_id}".encode()) & 0x7FFFFFFF
 
 
-def frame_terms(reconstructor, frame, config, round_index: int, per_kind: int, terms_fn):
+def frame_terms(
+    reconstructor, frame, config, round_index: int, per_kind: int, terms_fn, key_index=None
+):
     """Reconstructs one frame and returns the arrays of its matched vehicles (a dict), or None
-    when no estimate matches a label."""
+    when no estimate matches a label. The sampler's key is the frame's folded with
+    ``key_index`` (default ``round_index``)."""
     import jax
 
     from vehrecon_jax.commands.reconstruct import frame_key
@@ -175,7 +205,8 @@ def frame_terms(reconstructor, frame, config, round_index: int, per_kind: int, t
     left, right = frame.load_stereo()
     calib = frame.load_calib()
     labels = [label for label in frame.load_labels() if label.type in config.detect.label_types]
-    key = jax.random.fold_in(frame_key(config.seed, frame.id), round_index)
+    key_index = round_index if key_index is None else key_index
+    key = jax.random.fold_in(frame_key(config.seed, frame.id), key_index)
     result = reconstructor.reconstruct_frame(left, right, calib, key=key, labels=labels)
     if not result.estimates or not labels:
         return None
@@ -279,25 +310,28 @@ def _save_npz(path: Path, arrays: dict) -> None:
     atomic_write_bytes(path, buffer.getvalue())
 
 
-def run_round(args, config, frames, round_index: int, cache: Path) -> dict:
+def run_round(
+    args, config, frames, round_index: int, cache: Path, folder_name=None, key_index=None
+) -> dict:
     """Reconstructs every frame with ``config`` and caches its terms; returns the frames'
     arrays by id (frames that failed are logged and skipped, see the report)."""
     from tqdm import tqdm
 
     from vehrecon_jax.pipeline import Reconstructor, load_cnn
 
-    folder = cache / f"round{round_index}"
+    folder = cache / (folder_name or f"round{round_index}")
     folder.mkdir(parents=True, exist_ok=True)
     todo = [f for f in frames if not (args.resume and (folder / f"{f.id}.npz").is_file())]
     arrays, failures = {}, {}
     if todo:
         reconstructor = Reconstructor(config, cnn=load_cnn(config))
         terms_fn, _ = make_terms_fn(reconstructor)
-        bar = tqdm(todo, desc=f"round {round_index}", unit="frame", disable=args.no_progress)
+        desc = folder_name or f"round {round_index}"
+        bar = tqdm(todo, desc=desc, unit="frame", disable=args.no_progress)
         for frame in bar:
             try:
                 data = frame_terms(
-                    reconstructor, frame, config, round_index, args.per_kind, terms_fn
+                    reconstructor, frame, config, round_index, args.per_kind, terms_fn, key_index
                 )
             except InputError as exc:
                 failures[frame.id] = str(exc)
@@ -343,6 +377,47 @@ def pooled_problem(rounds: list[dict], min_position_m: float, min_heading_deg: f
         kind.append(np.pad(e["wrong_kind"], ((0, 0), (0, pad)), constant_values=-1))
     problem = make_problem(np.concatenate(truth), np.concatenate(wrong), np.concatenate(mask))
     return problem, np.concatenate(kind), np.array(groups)
+
+
+def interpolated(start, fitted, informative, alpha: float) -> np.ndarray:
+    """``(1 - alpha) start + alpha fitted``, the informative terms rescaled to mean 1 (the
+    others keep ``start``)."""
+    start = np.asarray(start, dtype=np.float64)
+    weights = (1 - alpha) * start + alpha * np.asarray(fitted, dtype=np.float64)
+    informative = np.asarray(informative, dtype=bool)
+    total = weights[informative].sum()
+    if total > 0:
+        weights[informative] *= informative.sum() / total
+    weights[~informative] = start[~informative]
+    return weights
+
+
+#: Sampler figures a candidate may not lose by more than ``--max-loss-points``.
+GUARDED = ("t75_percent", "theta5_percent")
+
+
+def select_candidate(candidates: list[dict], max_loss_points: float) -> dict:
+    """The candidate with the highest t75+theta5 on the learning scenes (ties: the lower median
+    position error) among those within ``max_loss_points`` of the first (the config's weights)
+    on every figure of :data:`GUARDED`; the first always qualifies."""
+    reference = candidates[0]["sampler_on_learning_scenes"]
+    if not reference.get("vehicles"):
+        return candidates[0]
+
+    def qualifies(candidate):
+        summary = candidate["sampler_on_learning_scenes"]
+        return summary.get("vehicles") and all(
+            reference[m] - summary[m] <= max_loss_points for m in GUARDED
+        )
+
+    eligible = [c for c in candidates if qualifies(c)]
+    return max(
+        eligible,
+        key=lambda c: (
+            c["sampler_on_learning_scenes"]["t75_theta5_percent"],
+            -c["sampler_on_learning_scenes"]["median_position_m"],
+        ),
+    )
 
 
 def weights_config(config, names, weights):
@@ -515,11 +590,48 @@ def run(args: argparse.Namespace) -> int:
         log.info("round %d: weights %s", round_index, fits[-1]["weights"])
         current = weights_config(config, names, fit.weights)
 
+    # the ranking fit says which way to move from the config's weights; how far is chosen by
+    # the sampler itself on the learning scenes (paired: the same keys as round 0)
+    start = np.array([getattr(config.energy, _field(n)) for n in names], dtype=np.float64)
+    candidates = [
+        {
+            "name": "config",
+            "alpha": 0.0,
+            "weights": dict(zip(names, map(float, start), strict=True)),
+            "sampler_on_learning_scenes": sampler_summary(rounds[0]),
+        }
+    ]
+    for index, alpha in enumerate(args.candidates):
+        weights = interpolated(start, fit.weights, fit.informative, alpha)
+        data = run_round(
+            args,
+            weights_config(config, names, weights),
+            frames,
+            args.rounds + index,
+            cache,
+            folder_name=f"candidate{index}_alpha{alpha:g}",
+            key_index=0,
+        )
+        candidates.append(
+            {
+                "name": f"alpha={alpha:g}",
+                "alpha": float(alpha),
+                "weights": dict(zip(names, map(float, weights), strict=True)),
+                "sampler_on_learning_scenes": sampler_summary(data),
+            }
+        )
+    chosen = select_candidate(candidates, args.max_loss_points)
+    alpha = chosen["alpha"]
+    selected = interpolated(start, fit.weights, fit.informative, alpha)
+    log.info("selected %s: %s", chosen["name"], chosen["weights"])
+
     draws = (
         bootstrap_weights(problem, args.bootstrap, args.seed, groups=groups)
         if args.bootstrap
         else None
     )
+    if draws is not None and len(draws):
+        draws = np.stack([interpolated(start, d, fit.informative, alpha) for d in draws])
     bootstrap = {}
     if draws is not None and len(draws):
         for k, name in enumerate(names):
@@ -541,13 +653,21 @@ def run(args: argparse.Namespace) -> int:
         "detector": args.detector,
         "wrong_if": {"position_m": args.min_position_m, "heading_deg": args.min_heading_deg},
         "terms": list(names),
-        "weights": dict(zip(names, map(float, fit.weights), strict=True)),
+        "weights": dict(zip(names, map(float, selected), strict=True)),
+        "fit_weights": dict(zip(names, map(float, fit.weights), strict=True)),
         "informative": dict(zip(names, map(bool, fit.informative), strict=True)),
+        "selection": {
+            "rule": "highest t75+theta5 of the sampler on the learning scenes among the "
+            f"candidates losing at most {args.max_loss_points:g} points of t75 and of theta5 "
+            "against the config's weights",
+            "selected": chosen["name"],
+            "candidates": candidates,
+        },
         # median |E_k(wrong) - E_k(truth)|: the paper's all-ones weigh each term by it
         "typical_gap": dict(zip(names, map(float, typical), strict=True)),
         "typical_weighted_gap": {
             "paper": dict(zip(names, map(float, typical), strict=True)),
-            "learned": dict(zip(names, map(float, typical * fit.weights), strict=True)),
+            "learned": dict(zip(names, map(float, typical * selected), strict=True)),
         },
         "temperature": fit.temperature,
         "bootstrap": bootstrap,
@@ -560,11 +680,13 @@ def run(args: argparse.Namespace) -> int:
         "cad_models": used,
         "truth_beats_all_wrong": {
             "paper": float(np.mean(truth_wins(problem, paper))),
-            "learned": float(np.mean(truth_wins(problem, fit.weights))),
+            "learned": float(np.mean(truth_wins(problem, selected))),
+            "fit": float(np.mean(truth_wins(problem, fit.weights))),
         },
         "truth_beats_wrong_by_kind": {
             "paper": win_rates(problem, kind, paper),
-            "learned": win_rates(problem, kind, fit.weights),
+            "learned": win_rates(problem, kind, selected),
+            "fit": win_rates(problem, kind, fit.weights),
         },
         "rounds": fits,
         "failures": {k: v for r in rounds for k, v in r["failures"].items()},
@@ -573,7 +695,7 @@ def run(args: argparse.Namespace) -> int:
         "seconds": time.perf_counter() - started,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out, weights_toml(names, fit.weights, report, command))
+    atomic_write_text(args.out, weights_toml(names, selected, report, command))
     report_path = args.out.with_name(args.out.name + ".report.json")
     atomic_write_text(report_path, json.dumps(report, indent=1) + "\n")
     weights_figure(args.out.with_suffix(".png"), names, report, command)

@@ -24,12 +24,11 @@ import numpy as np
 
 #: Kinds of wrong states, in the order :func:`draw_wrong_states` returns them.
 KINDS = ("position", "along_ray", "heading", "flip", "mixed")
-#: A state this far from the truth (or ``MIN_HEADING_DEG``) is wrong. Close to the evaluation's
-#: finer thresholds (t25-t75, theta5), so that the learned weights keep the precision those
-#: count: with 0.5 m / 10 deg the weights learned on the learning scenes traded 5 points of
-#: theta5 for position (docs/results.md, learned weights).
-MIN_POSITION_M = 0.3
-MIN_HEADING_DEG = 4.0
+#: A state this far from the truth (or ``MIN_HEADING_DEG``) is wrong; nearer ones are not ranked
+#: against it. Measured on the learning scenes (docs/results.md, learned weights): weights fitted
+#: with 0.3 m / 4 deg cost the sampler 14 points of theta5 there, with 0.5 m / 10 deg 5 points.
+MIN_POSITION_M = 0.5
+MIN_HEADING_DEG = 10.0
 
 
 class WrongStates(NamedTuple):
