@@ -10,7 +10,7 @@ import pytest
 
 from tests.test_demo import demo_root  # noqa: F401  (session fixture)
 from vehrecon_jax import cli
-from vehrecon_jax.commands.learn_weights import check_split
+from vehrecon_jax.commands.learn_weights import check_split, interpolated, select_candidate
 from vehrecon_jax.config import energy_weights_overrides, load_config
 from vehrecon_jax.errors import InputError
 
@@ -109,6 +109,8 @@ def test_learn_weights_end_to_end(tmp_path, demo_root, capsys):  # noqa: F811
         "3",
         "--bootstrap",
         "5",
+        "--candidates",
+        "1",
         "--no-progress",
     ]
     assert cli.main(argv) == 0
@@ -127,7 +129,7 @@ def test_learn_weights_end_to_end(tmp_path, demo_root, capsys):  # noqa: F811
     # round 1's sampler ran with round 0's weights
     assert report["rounds"][1]["sampler_weights"] == report["rounds"][0]["weights"]
     assert report["rounds"][0]["sampler_weights"] == {"3d": 1.0, "shape": 1.0, "position": 1.0}
-    assert set(report["truth_beats_all_wrong"]) == {"paper", "learned"}
+    assert set(report["truth_beats_all_wrong"]) == {"paper", "learned", "fit"}
     assert report["cad_models"] and all(m.startswith("template-") for m in report["cad_models"])
     assert (tmp_path / "learned" / "weights.png").stat().st_size > 0
 
@@ -139,10 +141,51 @@ def test_learn_weights_end_to_end(tmp_path, demo_root, capsys):  # noqa: F811
     )
 
     # --resume keeps every cached frame and refits to the same weights
+    selection = report["selection"]
+    assert [c["name"] for c in selection["candidates"]] == ["config", "alpha=1"]
+    chosen = next(c for c in selection["candidates"] if c["name"] == selection["selected"])
+    assert chosen["weights"] == report["weights"]
+    assert selection["candidates"][1]["weights"] == pytest.approx(report["fit_weights"])
+
     cached = sorted((tmp_path / "learned" / "weights.toml.cache").rglob("*.npz"))
-    assert len(cached) == 4  # 2 rounds x 2 frames
+    assert len(cached) == 6  # (2 rounds + 1 candidate) x 2 frames
     stamps = [p.stat().st_mtime_ns for p in cached]
     assert cli.main([*argv, "--resume"]) == 0
     assert [p.stat().st_mtime_ns for p in cached] == stamps
     again = json.loads((tmp_path / "learned" / "weights.toml.report.json").read_text())
     assert again["weights"] == report["weights"]
+
+
+def test_interpolated_by_hand():
+    start = np.ones(3)
+    fitted = np.array([2.5, 7.0, 0.5])  # term 1 uninformative: held at its start
+    informative = np.array([True, False, True])
+    np.testing.assert_allclose(
+        interpolated(start, fitted, informative, 1.0), [1.666667, 1, 0.333333], rtol=1e-5
+    )
+    # alpha 0.5: (1.75, 0.75) -> mean 1 -> (1.4, 0.6)
+    np.testing.assert_allclose(interpolated(start, fitted, informative, 0.5), [1.4, 1.0, 0.6])
+    np.testing.assert_allclose(interpolated(start, fitted, informative, 0.0), start)
+
+
+def _candidate(name, t75, theta5, both, median=0.3):
+    summary = {
+        "vehicles": 10,
+        "t75_percent": t75,
+        "theta5_percent": theta5,
+        "t75_theta5_percent": both,
+        "median_position_m": median,
+    }
+    return {"name": name, "alpha": 0.0, "sampler_on_learning_scenes": summary}
+
+
+def test_selection_guards_t75_and_theta5():
+    config = _candidate("config", 80.0, 90.0, 70.0)
+    better_but_loses_heading = _candidate("a", 90.0, 85.0, 78.0)
+    modest = _candidate("b", 83.0, 88.5, 73.0)
+    assert select_candidate([config, better_but_loses_heading, modest], 2.0)["name"] == "b"
+    assert select_candidate([config, better_but_loses_heading], 2.0)["name"] == "config"
+    assert select_candidate([config, better_but_loses_heading], 6.0)["name"] == "a"
+    # a tie on t75+theta5 goes to the lower median position error
+    tie = _candidate("c", 83.0, 88.5, 73.0, median=0.2)
+    assert select_candidate([config, modest, tie], 2.0)["name"] == "c"
