@@ -460,12 +460,26 @@ def win_rates(problem, kind, weights) -> dict:
 
 
 def weights_toml(names, weights, report: dict, command: str) -> str:
+    selection = report["selection"]
     lines = [
         "# Energy term weights learned by `vehrecon learn-weights` (docs/results.md, learned",
-        "# weights). Use as --config of `vehrecon reconstruct` or experiments/ablation.py.",
+        "# energy weights). Use as --energy-weights (or --config) of `vehrecon reconstruct`",
+        "# and experiments/ablation.py.",
         f"# command: {command}",
         f"# variant learned: {report['variant']}; {report['vehicles']} vehicles of "
         f"{report['frames']} frames of {report['root']}",
+        f"# selected: {selection['selected']} ({selection['rule']})",
+    ]
+    for candidate in selection["candidates"]:
+        summary = candidate["sampler_on_learning_scenes"]
+        if summary.get("vehicles"):
+            lines.append(
+                f"#   {candidate['name']:10s} t75+theta5 {summary['t75_theta5_percent']:.1f} %, "
+                f"t75 {summary['t75_percent']:.1f} %, theta5 {summary['theta5_percent']:.1f} %, "
+                f"median {summary['median_position_m']:.2f} m / "
+                f"{summary['median_heading_deg']:.1f} deg"
+            )
+    lines += [
         "# bootstrap over vehicles (mean +- std, 2.5-97.5 %):",
     ]
     for name in names:
