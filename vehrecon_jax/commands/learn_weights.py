@@ -532,8 +532,19 @@ def weights_figure(path: Path, names, report: dict, command: str) -> None:
     ax.legend(fontsize=8)
     weighted = report["typical_weighted_gap"]
     for offset, key, colour in ((-0.2, "paper", "0.75"), (0.2, "learned", "tab:blue")):
-        values = [max(weighted[key][n], 1e-6) for n in names]
+        # a term without gaps (not learned) draws no bar
+        values = [weighted[key][n] if weighted[key][n] > 0 else np.nan for n in names]
         ax_gap.bar(x + offset, values, width=0.4, label=key, color=colour)
+    for i, name in enumerate(names):
+        if not report["informative"][name]:
+            ax_gap.annotate(
+                "not learned\n(no gaps)",
+                (i, 0.5),
+                xycoords=("data", "axes fraction"),
+                ha="center",
+                fontsize=7,
+                color="0.4",
+            )
     ax_gap.set_yscale("log")
     ax_gap.set_xticks(x, names)
     ax_gap.set_ylabel("weight x median |E_k(wrong) - E_k(truth)|")
