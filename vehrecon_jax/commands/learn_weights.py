@@ -507,15 +507,18 @@ def weights_figure(path: Path, names, report: dict, command: str) -> None:
     from vehrecon_jax.data.atomic import atomic_write_bytes
 
     learned = np.array([report["weights"][n] for n in names])
+    selected = report["selection"]["selected"]
     pairs = list(zip(names, learned, strict=True))
     lo = np.array([report["bootstrap"].get(n, {}).get("p2.5", w) for n, w in pairs])
     hi = np.array([report["bootstrap"].get(n, {}).get("p97.5", w) for n, w in pairs])
     x = np.arange(len(names))
     fig, (ax, ax_gap) = plt.subplots(1, 2, figsize=(2.4 * len(names) + 3, 3.8))
-    ax.bar(x - 0.2, np.ones(len(names)), width=0.4, label="paper (all 1)", color="0.75")
-    ax.bar(x + 0.2, learned, width=0.4, label="learned", color="tab:blue")
+    fitted = np.array([report["fit_weights"][n] for n in names])
+    ax.bar(x - 0.27, np.ones(len(names)), width=0.27, label="paper (all 1)", color="0.75")
+    ax.bar(x, fitted, width=0.27, label="ranking fit (alpha 1)", color="tab:orange")
+    ax.bar(x + 0.27, learned, width=0.27, label=f"selected ({selected})", color="tab:blue")
     ax.errorbar(
-        x + 0.2,
+        x + 0.27,
         learned,
         yerr=[learned - lo, hi - learned],
         fmt="none",
