@@ -119,6 +119,10 @@ class ShapeConfig:
 ENERGY_TERMS = ("3d", "keypoint", "wireframe", "position", "orientation", "shape", "shape_mean")
 
 
+#: The relative weights of the energy terms, the fields ``--energy-weights`` may set.
+WEIGHT_FIELDS = ("w_3d", "w_keypoint", "w_wireframe", "w_position", "w_orientation", "w_shape")
+
+
 @dataclasses.dataclass(frozen=True)
 class EnergyConfig:
     """Which terms are on and their relative weights (paper default: all 1).
@@ -148,7 +152,7 @@ class EnergyConfig:
             _choice("terms[]", term, ENERGY_TERMS)
         if len(set(self.terms)) != len(self.terms):
             raise ValueError(f"terms must not repeat, got {list(self.terms)}")
-        for name in ("w_3d", "w_keypoint", "w_wireframe", "w_position", "w_orientation", "w_shape"):
+        for name in WEIGHT_FIELDS:
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be non-negative, got {getattr(self, name)!r}")
         _positive("sigma_model_m", self.sigma_model_m)
@@ -429,17 +433,18 @@ def _show(dotted: str) -> str:
     return f"[{section}].{key}" if section else dotted
 
 
+def _read_toml(path: Path, what: str) -> dict:
+    if not path.is_file():
+        raise InputError(path, f"{what} does not exist")
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(path, f"not valid TOML: {exc}") from None
+
+
 def load_config(path: str | Path | None = None, overrides: dict | None = None) -> Config:
     """Loads a TOML config (None: defaults), then applies ``overrides`` (a nested dict)."""
-    data: dict = {}
-    if path is not None:
-        path = Path(path)
-        if not path.is_file():
-            raise InputError(path, "config file does not exist")
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except tomllib.TOMLDecodeError as exc:
-            raise InputError(path, f"not valid TOML: {exc}") from None
+    data: dict = {} if path is None else _read_toml(Path(path), "config file")
     for section, values in (overrides or {}).items():
         if isinstance(values, dict):
             data.setdefault(section, {}).update(values)
@@ -448,21 +453,12 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
     return from_dict(Config, data, path)
 
 
-#: The relative weights of the energy terms, the fields ``--energy-weights`` may set.
-WEIGHT_FIELDS = ("w_3d", "w_keypoint", "w_wireframe", "w_position", "w_orientation", "w_shape")
-
-
 def energy_weights_overrides(path: str | Path) -> dict:
     """``{"energy": {w_*: value}}`` read from the ``[energy]`` section of a weights file (e.g.
     the output of ``vehrecon learn-weights``); anything else in the file is an error, so that a
     weights file cannot change a run's variant, sampler or data unnoticed."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(path, "energy weights file does not exist")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(path, f"not valid TOML: {exc}") from None
+    data = _read_toml(path, "energy weights file")
     energy = data.get("energy")
     if set(data) != {"energy"} or not isinstance(energy, dict) or not energy:
         raise InputError(path, "an energy weights file holds an [energy] section only")

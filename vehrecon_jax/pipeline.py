@@ -36,9 +36,8 @@ from vehrecon_jax.geometry.label_pose import state_to_label_pose
 from vehrecon_jax.inference.batching import (
     OBSERVATION_PAD_VALUES,
     OBSERVATION_VARIABLE_AXES,
-    bucket_size,
     infer_vehicles,
-    stack_padded,
+    stack_observations,
 )
 from vehrecon_jax.inference.initialisation import initial_particle
 from vehrecon_jax.shape.model import ShapeModel, synthesize
@@ -521,15 +520,7 @@ class Reconstructor:
         """Unweighted energy terms of each vehicle's estimate, in one call padded to the
         sampler's buckets (as :func:`infer_vehicles` pads), so that it compiles once per
         bucket rather than once per vehicle point count."""
-        smc = self.config.smc
-        batch, n_vehicles = stack_padded(
-            observations,
-            OBSERVATION_VARIABLE_AXES,
-            smc.point_buckets,
-            smc.vehicle_buckets,
-            OBSERVATION_PAD_VALUES,
-        )
-        n_padded = bucket_size(n_vehicles, smc.vehicle_buckets)
+        batch, n_vehicles, n_padded = stack_observations(observations, self.config.smc)
         padded_states = jax.tree_util.tree_map(
             lambda x: np.concatenate([np.asarray(x)] + [np.asarray(x)[:1]] * (n_padded - len(x))),
             states,

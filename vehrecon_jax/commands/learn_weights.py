@@ -256,12 +256,7 @@ def make_terms_fn(reconstructor):
     import jax
 
     from vehrecon_jax.energy.total import active_terms, energy_terms
-    from vehrecon_jax.inference.batching import (
-        OBSERVATION_PAD_VALUES,
-        OBSERVATION_VARIABLE_AXES,
-        bucket_size,
-        stack_padded,
-    )
+    from vehrecon_jax.inference.batching import stack_observations
     from vehrecon_jax.state import VehicleState
 
     model, cfg, smc = reconstructor.model, reconstructor.energy_config, reconstructor.config.smc
@@ -275,14 +270,7 @@ def make_terms_fn(reconstructor):
     batched = jax.jit(jax.vmap(per_vehicle, in_axes=(0, 0)))
 
     def terms_fn(observations, candidates):
-        batch, n_vehicles = stack_padded(
-            observations,
-            OBSERVATION_VARIABLE_AXES,
-            smc.point_buckets,
-            smc.vehicle_buckets,
-            OBSERVATION_PAD_VALUES,
-        )
-        n_padded = bucket_size(n_vehicles, smc.vehicle_buckets)
+        batch, n_vehicles, n_padded = stack_observations(observations, smc)
         translation, heading, shape = [], [], []
         for t_true, theta_true, shape_true, wrong in candidates:
             translation.append(np.concatenate([np.asarray(t_true)[None], wrong.translation]))

@@ -73,6 +73,24 @@ def _pad_axis(x: np.ndarray, size: int, axis: int, value=0) -> np.ndarray:
     return np.pad(x, widths, constant_values=value)
 
 
+def stack_observations(observations: Sequence, config):
+    """The energy's :class:`~vehrecon_jax.energy.observation.Observation` s of several vehicles
+    padded to the sampler's buckets of ``config`` (an ``SMCConfig``), as :func:`infer_vehicles`
+    pads them, so that a vmapped function of them compiles once per bucket.
+
+    Returns:
+      (batched observation, number of vehicles, padded number of vehicles).
+    """
+    batch, n_vehicles = stack_padded(
+        observations,
+        OBSERVATION_VARIABLE_AXES,
+        config.point_buckets,
+        config.vehicle_buckets,
+        OBSERVATION_PAD_VALUES,
+    )
+    return batch, n_vehicles, bucket_size(n_vehicles, config.vehicle_buckets)
+
+
 def stack_padded(
     observations: Sequence,
     variable_axes: Mapping[str, int],
