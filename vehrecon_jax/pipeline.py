@@ -279,6 +279,7 @@ class Reconstructor:
         labels: Sequence[Label] | None = None,
         detections_path: str | Path | None = None,
         image_shape: tuple[int, int] | None = None,
+        labels_source: str | Path | None = None,
     ) -> list[Detection]:
         source = self.config.detect.source
         if source == "stereo":
@@ -290,7 +291,9 @@ class Reconstructor:
                 raise InputError(None, "detector 'labels' needs the frame's label_2 file")
             from vehrecon_jax.detect.from_labels import detections_from_labels
 
-            return detections_from_labels(labels, layout.cloud, rig, self.config.detect)
+            return detections_from_labels(
+                labels, layout.cloud, rig, self.config.detect, source=str(labels_source or "labels")
+            )
         from vehrecon_jax.detect.detections_file import read_detections
 
         return read_detections(detections_path or source, image_shape)
@@ -407,6 +410,7 @@ class Reconstructor:
         detections: Sequence[Detection] | None = None,
         detections_path: str | Path | None = None,
         disparity: np.ndarray | None = None,
+        labels_source: str | Path | None = None,
     ) -> FrameResult:
         """Reconstructs every vehicle of one frame.
 
@@ -418,6 +422,7 @@ class Reconstructor:
           detections: detections to use instead of running the configured detector.
           detections_path: the frame's detections file (for a file detector over a dataset).
           disparity: a precomputed disparity map instead of running the matcher.
+          labels_source: the labels' file, named in errors about its rows.
         """
         if left.shape != right.shape:
             raise InputError(
@@ -434,7 +439,9 @@ class Reconstructor:
 
         started = time.perf_counter()
         if detections is None:
-            detections = self.detect(layout, rig, labels, detections_path, image_shape)
+            detections = self.detect(
+                layout, rig, labels, detections_path, image_shape, labels_source
+            )
         detections = list(detections)
         kept, stereo_obs, skipped = self.vehicle_points(layout, detections, image_shape)
         if self.clear_under_vehicles and kept:

@@ -90,3 +90,23 @@ def test_resume_gives_the_uninterrupted_outputs(root_with_corrupt_frame, tmp_pat
         va = json.loads((whole / "json" / f"{frame_id}.json").read_text())["vehicles"]
         vb = json.loads((resumed / "json" / f"{frame_id}.json").read_text())["vehicles"]
         assert va == vb
+
+
+def test_label_without_volume_fails_its_frame_with_file_and_row(tmp_path, demo_root):  # noqa: F811
+    root = tmp_path / "kitti"
+    shutil.copytree(demo_root, root / "training")
+    path = root / "training" / "label_2" / "000001.txt"
+    rows = path.read_text().splitlines()
+    fields = rows[0].split()
+    fields[8:11] = ["-1.00", "1.80", "4.20"]  # height < 0
+    rows[0] = " ".join(fields)
+    path.write_text("\n".join(rows) + "\n")
+    config = tmp_path / "small.toml"
+    config.write_text(SMALL)
+    out = tmp_path / "out"
+    _run(root, config, out, "--detector", "labels")
+    failures = json.loads((out / "failures.json").read_text())
+    assert list(failures) == ["000001"]
+    assert "000001.txt:1" in failures["000001"] and "dimensions" in failures["000001"]
+    assert not (out / "label_2" / "000001.txt").exists()
+    assert (out / "label_2" / "000000.txt").exists()

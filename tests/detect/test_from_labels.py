@@ -10,6 +10,7 @@ from vehrecon_jax.config import DetectConfig
 from vehrecon_jax.data.kitti import Label, read_calib, read_labels
 from vehrecon_jax.detect.detection import mask_box
 from vehrecon_jax.detect.from_labels import detections_from_labels, points_in_label_box
+from vehrecon_jax.errors import InputError
 from vehrecon_jax.stereo.pointcloud import point_cloud_from_disparity
 
 
@@ -61,3 +62,15 @@ def test_reference_detection_of_000046(kitti_data):
     bx1, by1, bx2, by2 = detection.box
     assert bx1 <= x1 and by1 <= y1 and x2 <= bx2 and y2 <= by2
     assert detection.mask.sum() > 0.3 * (bx2 - bx1) * (by2 - by1)  # the car fills the box
+
+
+def test_a_label_without_volume_is_an_input_error_naming_its_row():
+    scene = render([car(2.0, 12.0)])
+    cloud = point_cloud_from_disparity(scene.disparity, RIG)
+    good = label_of(car(2.0, 12.0), bbox=(10, 10, 50, 50))
+    flat = dataclasses.replace(good, dimensions=(1.5, -1.0, 4.0))
+    dont_care = dataclasses.replace(good, type="DontCare", dimensions=(-1.0, -1.0, -1.0))
+    # DontCare rows (KITTI writes -1 dimensions there) are not the detector's business
+    assert len(detections_from_labels([dont_care, good], cloud, RIG)) == 1
+    with pytest.raises(InputError, match=r"000007\.txt:3.*dimensions \(h, w, l\) = \(1\.5, -1\.0"):
+        detections_from_labels([dont_care, good, flat], cloud, RIG, source="label_2/000007.txt")

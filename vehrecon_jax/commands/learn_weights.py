@@ -204,10 +204,18 @@ def frame_terms(
 
     left, right = frame.load_stereo()
     calib = frame.load_calib()
-    labels = [label for label in frame.load_labels() if label.type in config.detect.label_types]
+    all_labels = frame.load_labels()
+    labels = [label for label in all_labels if label.type in config.detect.label_types]
     key_index = round_index if key_index is None else key_index
     key = jax.random.fold_in(frame_key(config.seed, frame.id), key_index)
-    result = reconstructor.reconstruct_frame(left, right, calib, key=key, labels=labels)
+    result = reconstructor.reconstruct_frame(
+        left,
+        right,
+        calib,
+        key=key,
+        labels=all_labels,
+        labels_source=frame.path("label_2", ".txt"),
+    )
     if not result.estimates or not labels:
         return None
     boxes = np.array([e.detection.box for e in result.estimates])

@@ -133,6 +133,7 @@ def process_frame(reconstructor, frame: Frame, config: Config, out: Path, pictur
         key=frame_key(config.seed, frame.id),
         labels=labels,
         detections_path=detections_path,
+        labels_source=frame.path("label_2", ".txt") if labels is not None else None,
     )
     timings = dict(result.timings, total_s=time.perf_counter() - started)
     provenance = {

@@ -19,6 +19,7 @@ import numpy as np
 from vehrecon_jax.config import DetectConfig
 from vehrecon_jax.data.kitti import Label
 from vehrecon_jax.detect.detection import Detection, box_mask
+from vehrecon_jax.errors import InputError
 from vehrecon_jax.geometry.camera import StereoRig
 
 DEFAULT_DETECT = DetectConfig()  # frozen, so a shared default is safe
@@ -56,6 +57,11 @@ def detections_from_labels(
 
     Args:
       cloud: the frame's :class:`~vehrecon_jax.stereo.pointcloud.PointCloud`.
+    ``source`` names the labels in messages (the label file; rows are numbered from 1 in the
+    order given).
+
+    Raises:
+      InputError: a label of a wanted type with a dimension <= 0, naming ``source:row``.
     Returns:
       Detections in label order; a mask may be empty (no stereo point inside the 3D box), which
       :func:`~vehrecon_jax.stereo.vehicle_points.extract_vehicle_points` reports as such.
@@ -66,6 +72,13 @@ def detections_from_labels(
     for number, label in enumerate(labels, start=1):
         if label.type.lower() not in wanted:
             continue
+        if not all(d > 0 for d in label.dimensions):
+            # a 3D box with no volume holds no point: the car would vanish without a word
+            raise InputError(
+                f"{source}:{number}",
+                f"{label.type} label row has dimensions (h, w, l) = {tuple(label.dimensions)}; "
+                "the labels detector needs positive ones",
+            )
         box = box_mask(label.bbox, image_shape)
         indices = cloud.indices_in_mask(box)
         inside = points_in_label_box(label, cloud.points[indices], rig, config.label_box_margin_m)
