@@ -500,10 +500,18 @@ def main(argv=None) -> int:
         results = evaluate_folder(
             run_dir,
             args.root,
+            frames=args.frames.split(",") if args.frames else None,
             velodyne=not args.no_velodyne,
             pose_types=pose_types,
             per_vehicle=True,
         )
+        absent = results.get("missing_predictions") or []
+        if absent:
+            print(
+                f"{variant}: {len(absent)} frame(s) without predictions "
+                "(failed, see runs/<variant>/failures.json) count as misses",
+                file=sys.stderr,
+            )
         results_by_variant[variant] = results
         provenance[variant] = run_provenance(run_dir)
         atomic_write_text(evaluation, json.dumps(results, indent=1) + "\n")

@@ -321,6 +321,31 @@ def test_prediction_folder_without_labels_is_an_input_error(tmp_path, capsys):
     assert "label_2" in capsys.readouterr().err
 
 
+def test_missing_prediction_file_counts_its_cars_as_misses(tmp_path, capsys):
+    """A reference frame without a prediction file (a frame that failed) is never dropped: its
+    five easy cars are misses, it is listed and warned about; --refuse-missing stops like the
+    devkit; --frames restricts the reference set (then nothing is missing)."""
+    gt_root, pred_dir = write_dataset(tmp_path)
+    (pred_dir / "label_2" / "000004.txt").unlink()
+    out = tmp_path / "eval.json"
+    assert run_cli(gt_root, pred_dir, out) == 0
+    results = json.loads(out.read_text())
+    assert results["missing_predictions"] == ["000004"]
+    easy = results["easy"]
+    assert (easy["n_gt"], easy["n"]) == (50, 45)
+    assert easy["recall"] == pytest.approx(90.0)
+    assert "1 reference frame(s) have no prediction file" in capsys.readouterr().err
+
+    assert run_cli(gt_root, pred_dir, out, "--refuse-missing") == 2
+    assert "000004" in capsys.readouterr().err
+
+    others = ",".join(f"{f:06d}" for f in range(N_FRAMES) if f != 4)
+    assert run_cli(gt_root, pred_dir, out, "--frames", others, "--refuse-missing") == 0
+    results = json.loads(out.read_text())
+    assert results["missing_predictions"] == []
+    assert (results["easy"]["n_gt"], results["easy"]["n"]) == (45, 45)
+
+
 def test_real_kitti_frames(shared_data, tmp_path):
     """The three KITTI training frames in ../shared (Pedestrian, Truck, Cyclist, Misc, DontCare
     rows, sentinels, real calib and Velodyne): predictions are the reference rows moved 0.3 m

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from vehrecon_jax.data.atomic import atomic_write_text
@@ -57,6 +58,17 @@ def register(subparsers) -> None:
         "as KITTI; rendered benchmarks may add Van,Truck). AP/AOS/OS stay the "
         "devkit's Car evaluation.",
     )
+    parser.add_argument(
+        "--frames",
+        help="comma-separated reference frame ids to evaluate (default: every label_2 file "
+        "of --gt)",
+    )
+    parser.add_argument(
+        "--refuse-missing",
+        action="store_true",
+        help="stop when a reference frame has no prediction file, as the KITTI devkit does "
+        "(default: its cars count as misses and the frames are listed)",
+    )
     parser.set_defaults(run=run)
 
 
@@ -71,9 +83,12 @@ def run(args: argparse.Namespace) -> int:
             "--pose-types",
             f"must list types among {', '.join(MATCH_TYPES)}; got {args.pose_types!r}",
         )
+    frames = [f.strip() for f in args.frames.split(",") if f.strip()] if args.frames else None
     results = evaluate_folder(
         args.pred,
         args.gt,
+        frames=frames,
+        missing="refuse" if args.refuse_missing else "miss",
         match_iou=args.match_iou,
         velodyne=args.velodyne,
         box_margin_m=args.box_margin,
@@ -83,4 +98,12 @@ def run(args: argparse.Namespace) -> int:
     results["settings"]["gt"] = str(args.gt)
     atomic_write_text(args.json, json.dumps(results, indent=2, allow_nan=False) + "\n")
     print(markdown_report(results), end="")
+    absent = results["missing_predictions"]
+    if absent:
+        shown = ", ".join(absent[:10]) + (", ..." if len(absent) > 10 else "")
+        print(
+            f"warning: {len(absent)} reference frame(s) have no prediction file, their cars "
+            f"count as misses: {shown}",
+            file=sys.stderr,
+        )
     return 0

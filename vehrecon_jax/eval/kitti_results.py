@@ -116,19 +116,62 @@ def resolve_label_root(root: str | Path) -> Path:
     raise InputError(root, "no label_2/ folder (nor training/label_2/): not a KITTI layout")
 
 
-def load_pairs(pred_dir: str | Path, gt_root: str | Path) -> list[FramePair]:
+#: What :func:`load_pairs` does with a reference frame that has no prediction file.
+MISSING_POLICIES = ("miss", "refuse")
+
+
+def missing_predictions(pred_dir: str | Path, gt_root: str | Path, frames=None) -> list[str]:
+    """Reference frames (``frames``, default every ``label_2/*.txt`` of the reference root)
+    without a prediction file ``pred_dir/label_2/<id>.txt``."""
+    gt_dir = resolve_label_root(gt_root)
+    reference = (
+        sorted(p.stem for p in (gt_dir / "label_2").glob("*.txt"))
+        if frames is None
+        else list(frames)
+    )
+    labels_dir = Path(pred_dir) / "label_2"
+    return [f for f in reference if not (labels_dir / f"{f}.txt").is_file()]
+
+
+def load_pairs(
+    pred_dir: str | Path, gt_root: str | Path, frames=None, missing: str = "miss"
+) -> list[FramePair]:
+    """The (prediction, reference) pairs of every reference frame.
+
+    The reference frames are ``frames`` (default: every ``label_2/*.txt`` of ``gt_root``). A
+    reference frame without a prediction file is never dropped: ``missing="miss"`` evaluates it
+    with no predictions (its cars count as misses, as a failed frame should; the caller reports
+    :func:`missing_predictions`), ``"refuse"`` raises, like the KITTI devkit.
+
+    Raises:
+      InputError: no prediction folder or file, a predicted frame without reference labels, a
+        prediction row without a score, or (``refuse``) a reference frame without predictions.
+    """
+    if missing not in MISSING_POLICIES:
+        raise ValueError(f"missing must be one of {MISSING_POLICIES}, got {missing!r}")
     pred_dir = Path(pred_dir)
     labels_dir = pred_dir / "label_2"
     if not labels_dir.is_dir():
         raise InputError(pred_dir, "no label_2/ folder of predictions")
-    frame_ids = sorted(p.stem for p in labels_dir.glob("*.txt"))
-    if not frame_ids:
+    predicted = sorted(p.stem for p in labels_dir.glob("*.txt"))
+    if not predicted:
         raise InputError(labels_dir, "no prediction files (*.txt)")
     gt_dir = resolve_label_root(gt_root)
+    absent = missing_predictions(pred_dir, gt_root, frames)
+    if absent and missing == "refuse":
+        shown = ", ".join(absent[:5]) + (", ..." if len(absent) > 5 else "")
+        raise InputError(
+            labels_dir,
+            f"{len(absent)} reference frame(s) have no prediction file ({shown}); the devkit "
+            "refuses such a folder (evaluate --allow-missing counts their cars as misses)",
+        )
+    if frames is not None:  # predictions outside the requested frames are not evaluated
+        predicted = [f for f in predicted if f in set(frames)]
+    frame_ids = sorted(set(predicted) | set(absent))
     pairs = []
     for frame_id in frame_ids:
         pred_path = labels_dir / f"{frame_id}.txt"
-        predictions = read_labels(pred_path)
+        predictions = read_labels(pred_path) if pred_path.is_file() else []
         for number, label in enumerate(predictions, start=1):
             if label.score is None:
                 raise InputError(
@@ -420,6 +463,11 @@ def _velodyne_rmse(pair: FramePair, matches, box_margin_m: float) -> list[float 
     return values
 
 
-def evaluate_folder(pred_dir: str | Path, gt_root: str | Path, **kwargs) -> dict:
-    """:func:`load_pairs` then :func:`evaluate_pairs`."""
-    return evaluate_pairs(load_pairs(pred_dir, gt_root), **kwargs)
+def evaluate_folder(
+    pred_dir: str | Path, gt_root: str | Path, frames=None, missing: str = "miss", **kwargs
+) -> dict:
+    """:func:`load_pairs` then :func:`evaluate_pairs`; ``results["missing_predictions"]`` lists
+    the reference frames that had no prediction file (evaluated as all misses)."""
+    results = evaluate_pairs(load_pairs(pred_dir, gt_root, frames, missing), **kwargs)
+    results["missing_predictions"] = missing_predictions(pred_dir, gt_root, frames)
+    return results
