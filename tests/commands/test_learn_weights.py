@@ -189,3 +189,12 @@ def test_selection_guards_t75_and_theta5():
     # a tie on t75+theta5 goes to the lower median position error
     tie = _candidate("c", 83.0, 88.5, 73.0, median=0.2)
     assert select_candidate([config, modest, tie], 2.0)["name"] == "c"
+
+
+def test_selection_by_median_position():
+    config = _candidate("config", 80.0, 90.0, 70.0, median=0.5)
+    closer = _candidate("a", 80.0, 89.0, 65.0, median=0.4)
+    closest_but_loses_t75 = _candidate("b", 77.0, 90.0, 66.0, median=0.3)
+    candidates = [config, closer, closest_but_loses_t75]
+    assert select_candidate(candidates, 2.0, by="median_position")["name"] == "a"
+    assert select_candidate(candidates, 2.0)["name"] == "config"

@@ -110,6 +110,13 @@ def register(subparsers) -> None:
         help="a candidate may lose at most this many points of t75 and theta5 on the scenes "
         "against the config's weights (default 2)",
     )
+    parser.add_argument(
+        "--select-by",
+        choices=("t75_theta5", "median_position"),
+        default="t75_theta5",
+        help="what the step is chosen for (default t75_theta5: highest t75+theta5; "
+        "median_position: lowest median position error)",
+    )
     parser.add_argument("--resume", action="store_true", help="keep the cached frames")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(run=run)
@@ -392,10 +399,21 @@ def interpolated(start, fitted, informative, alpha: float) -> np.ndarray:
 GUARDED = ("t75_percent", "theta5_percent")
 
 
-def select_candidate(candidates: list[dict], max_loss_points: float) -> dict:
-    """The candidate with the highest t75+theta5 on the learning scenes (ties: the lower median
-    position error) among those within ``max_loss_points`` of the first (the config's weights)
-    on every figure of :data:`GUARDED`; the first always qualifies."""
+#: Selection criteria of ``--select-by``: the key to maximise (then the tie-breaker).
+SELECT_BY = {
+    "t75_theta5": lambda x: (x["t75_theta5_percent"], -x["median_position_m"]),
+    "median_position": lambda x: (-x["median_position_m"], x["t75_theta5_percent"]),
+}
+
+
+def select_candidate(
+    candidates: list[dict], max_loss_points: float, by: str = "t75_theta5"
+) -> dict:
+    """The candidate with the best ``by`` on the learning scenes (``t75_theta5``: the highest
+    t75+theta5, ties to the lower median position error; ``median_position``: the lowest median
+    position error, ties to the higher t75+theta5) among those within ``max_loss_points`` of the
+    first (the config's weights) on every figure of :data:`GUARDED`; the first always
+    qualifies."""
     reference = candidates[0]["sampler_on_learning_scenes"]
     if not reference.get("vehicles"):
         return candidates[0]
@@ -407,13 +425,7 @@ def select_candidate(candidates: list[dict], max_loss_points: float) -> dict:
         )
 
     eligible = [c for c in candidates if qualifies(c)]
-    return max(
-        eligible,
-        key=lambda c: (
-            c["sampler_on_learning_scenes"]["t75_theta5_percent"],
-            -c["sampler_on_learning_scenes"]["median_position_m"],
-        ),
-    )
+    return max(eligible, key=lambda c: SELECT_BY[by](c["sampler_on_learning_scenes"]))
 
 
 def weights_config(config, names, weights):
@@ -573,11 +585,11 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(None, "--rounds and --per-kind must be >= 1, --bootstrap >= 0")
     if args.detector not in ("labels", "stereo"):
         raise InputError(None, f"--detector must be labels or stereo, got {args.detector!r}")
-    command = (
-        shlex.join(["vehrecon", "learn-weights", *sys.argv[2:]])
-        if sys.argv[1:2] == ["learn-weights"]
-        else shlex.join(["vehrecon", *sys.argv[1:]])
-    )
+    if sys.argv[1:2] == ["learn-weights"]:
+        command = shlex.join(["vehrecon", "learn-weights", *sys.argv[2:]])
+    else:  # called from Python (cli.main(argv)): the parsed arguments instead
+        settings = {k: str(v) for k, v in vars(args).items() if not callable(v)}
+        command = f"vehrecon learn-weights (from Python) {json.dumps(settings, sort_keys=True)}"
     if args.held_out is not None:
         check_split(args.root, args.held_out)
     config = resolve_config(args)
@@ -644,7 +656,7 @@ def run(args: argparse.Namespace) -> int:
                 "sampler_on_learning_scenes": sampler_summary(data),
             }
         )
-    chosen = select_candidate(candidates, args.max_loss_points)
+    chosen = select_candidate(candidates, args.max_loss_points, args.select_by)
     alpha = chosen["alpha"]
     selected = interpolated(start, fit.weights, fit.informative, alpha)
     log.info("selected %s: %s", chosen["name"], chosen["weights"])
@@ -681,7 +693,7 @@ def run(args: argparse.Namespace) -> int:
         "fit_weights": dict(zip(names, map(float, fit.weights), strict=True)),
         "informative": dict(zip(names, map(bool, fit.informative), strict=True)),
         "selection": {
-            "rule": "highest t75+theta5 of the sampler on the learning scenes among the "
+            "rule": f"best {args.select_by} of the sampler on the learning scenes among the "
             f"candidates losing at most {args.max_loss_points:g} points of t75 and of theta5 "
             "against the config's weights",
             "selected": chosen["name"],
