@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from vehrecon_jax.geometry.label_pose import wrap_angle_np
 from vehrecon_jax.inference.wrong_states import (
     KINDS,
     MIN_HEADING_DEG,
@@ -15,7 +16,6 @@ from vehrecon_jax.inference.wrong_states import (
     is_wrong,
     pose_errors,
     with_states,
-    wrap,
 )
 
 
@@ -85,4 +85,4 @@ def test_with_states_appends_and_flags():
     np.testing.assert_array_equal(more.kind[-2:], [len(KINDS)] * 2)
     # 0.1 m and 0.6 deg from the truth: not wrong; turned by 180: wrong
     np.testing.assert_array_equal(more.wrong[-2:], [False, True])
-    assert more.heading[-1] == pytest.approx(wrap(np.pi))
+    assert more.heading[-1] == pytest.approx(wrap_angle_np(np.pi))

@@ -68,7 +68,10 @@ def register(subparsers) -> None:
     parser.add_argument("--cnn-weights", help='CNN weights folder, "shipped" or "none"')
     parser.add_argument("--asm", help="shape model asset (overrides [shape].asm_path)")
     parser.add_argument(
-        "--detector", default="labels", help="stereo | labels (default: labels, the GT boxes)"
+        "--detector",
+        choices=("labels", "stereo"),
+        default="labels",
+        help="stereo | labels (default: labels, the GT boxes)",
     )
     parser.add_argument("--frames", help="comma-separated frame ids (default: all)")
     parser.add_argument("--max-frames", type=int, help="the first N frames only")
@@ -112,7 +115,7 @@ def register(subparsers) -> None:
     )
     parser.add_argument(
         "--select-by",
-        choices=("t75_theta5", "median_position"),
+        choices=tuple(SELECT_BY),
         default="t75_theta5",
         help="what the step is chosen for (default t75_theta5: highest t75+theta5; "
         "median_position: lowest median position error)",
@@ -212,7 +215,8 @@ def frame_terms(
     left, right = frame.load_stereo()
     calib = frame.load_calib()
     all_labels = frame.load_labels()
-    labels = [label for label in all_labels if label.type in config.detect.label_types]
+    wanted = {name.lower() for name in config.detect.label_types}  # the detector's rule
+    labels = [label for label in all_labels if label.type.lower() in wanted]
     key_index = round_index if key_index is None else key_index
     key = jax.random.fold_in(frame_key(config.seed, frame.id), key_index)
     result = reconstructor.reconstruct_frame(
@@ -256,7 +260,6 @@ def frame_terms(
         "label_rows": np.array(rows),
         "truth_terms": truth,
         "wrong_terms": wrong_values,
-        "wrong_mask": np.stack([c[3].wrong for c in candidates]),
         "wrong_position_error": np.stack([c[3].position_error for c in candidates]),
         "wrong_heading_error": np.stack([c[3].heading_error for c in candidates]),
         "wrong_kind": np.stack([c[3].kind for c in candidates]),
@@ -437,20 +440,23 @@ def weights_config(config, names, weights):
 
 
 def sampler_summary(round_data: dict) -> dict:
-    """Pose errors of the round's sampler estimates on the learning scenes."""
+    """Pose errors of the round's sampler estimates on the learning scenes (the evaluation's
+    :func:`~vehrecon_jax.eval.pose.pose_summary`, under the report's key names)."""
+    from vehrecon_jax.eval.pose import pose_summary
+
     errors = [a["estimate_errors"] for a in round_data["arrays"].values()]
     if not errors:
         return {"vehicles": 0}
     errors = np.concatenate(errors)
-    position, heading = errors[:, 0], errors[:, 1]
+    summary = pose_summary(errors[:, 0], errors[:, 1])
     return {
-        "vehicles": int(len(errors)),
-        "median_position_m": float(np.median(position)),
-        "median_heading_deg": float(np.median(heading)),
-        "t75_percent": float(100 * np.mean(position < 0.75)),
-        "theta5_percent": float(100 * np.mean(heading < 5)),
-        "t75_theta5_percent": float(100 * np.mean((position < 0.75) & (heading < 5))),
-        "flips_above_90deg": int(np.sum(heading > 90)),
+        "vehicles": summary["n"],
+        "median_position_m": summary["median_t_m"],
+        "median_heading_deg": summary["median_theta_deg"],
+        "t75_percent": summary["t75"],
+        "theta5_percent": summary["theta5"],
+        "t75_theta5_percent": summary["t75_theta5"],
+        "flips_above_90deg": int(np.sum(errors[:, 1] > 90)),
     }
 
 
@@ -583,8 +589,6 @@ def run(args: argparse.Namespace) -> int:
 
     if args.rounds < 1 or args.per_kind < 1 or args.bootstrap < 0:
         raise InputError(None, "--rounds and --per-kind must be >= 1, --bootstrap >= 0")
-    if args.detector not in ("labels", "stereo"):
-        raise InputError(None, f"--detector must be labels or stereo, got {args.detector!r}")
     if sys.argv[1:2] == ["learn-weights"]:
         command = shlex.join(["vehrecon", "learn-weights", *sys.argv[2:]])
     else:  # called from Python (cli.main(argv)): the parsed arguments instead
@@ -666,10 +670,9 @@ def run(args: argparse.Namespace) -> int:
         if args.bootstrap
         else None
     )
-    if draws is not None and len(draws):
-        draws = np.stack([interpolated(start, d, fit.informative, alpha) for d in draws])
     bootstrap = {}
     if draws is not None and len(draws):
+        draws = np.stack([interpolated(start, d, fit.informative, alpha) for d in draws])
         for k, name in enumerate(names):
             column = draws[:, k]
             bootstrap[name] = {

@@ -140,13 +140,19 @@ def load_pairs(
 
     The reference frames are ``frames`` (default: every ``label_2/*.txt`` of ``gt_root``). A
     reference frame without a prediction file is never dropped: ``missing="miss"`` evaluates it
-    with no predictions (its cars count as misses, as a failed frame should; the caller reports
-    :func:`missing_predictions`), ``"refuse"`` raises, like the KITTI devkit.
+    with no predictions (its cars count as misses, as a failed frame should;
+    :func:`evaluate_folder` lists them as ``missing_predictions``), ``"refuse"`` raises, like
+    the KITTI devkit.
 
     Raises:
       InputError: no prediction folder or file, a predicted frame without reference labels, a
         prediction row without a score, or (``refuse``) a reference frame without predictions.
     """
+    return _load_pairs(pred_dir, gt_root, frames, missing)[0]
+
+
+def _load_pairs(pred_dir, gt_root, frames, missing) -> tuple[list[FramePair], list[str]]:
+    """:func:`load_pairs` and the reference frames without a prediction file."""
     if missing not in MISSING_POLICIES:
         raise ValueError(f"missing must be one of {MISSING_POLICIES}, got {missing!r}")
     pred_dir = Path(pred_dir)
@@ -202,7 +208,7 @@ def load_pairs(
                 prediction_extras_path=pred_extras_path,
             )
         )
-    return pairs
+    return pairs, absent
 
 
 def _find_mesh(mesh_dir: Path | None, frame_id: str, row: int) -> Path | None:
@@ -468,6 +474,7 @@ def evaluate_folder(
 ) -> dict:
     """:func:`load_pairs` then :func:`evaluate_pairs`; ``results["missing_predictions"]`` lists
     the reference frames that had no prediction file (evaluated as all misses)."""
-    results = evaluate_pairs(load_pairs(pred_dir, gt_root, frames, missing), **kwargs)
-    results["missing_predictions"] = missing_predictions(pred_dir, gt_root, frames)
+    pairs, absent = _load_pairs(pred_dir, gt_root, frames, missing)
+    results = evaluate_pairs(pairs, **kwargs)
+    results["missing_predictions"] = absent
     return results

@@ -22,6 +22,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from vehrecon_jax.geometry.label_pose import wrap_angle_np
+
 #: Kinds of wrong states, in the order :func:`draw_wrong_states` returns them.
 KINDS = ("position", "along_ray", "heading", "flip", "mixed")
 #: A state this far from the truth (or ``MIN_HEADING_DEG``) is wrong; nearer ones are not ranked
@@ -51,17 +53,14 @@ class WrongStates(NamedTuple):
     wrong: np.ndarray
 
 
-def wrap(angle):
-    """Angle in [-pi, pi)."""
-    return np.mod(np.asarray(angle, dtype=np.float64) + np.pi, 2 * np.pi) - np.pi
-
-
 def pose_errors(translation, heading, true_translation, true_heading):
     """Position error (m) and absolute heading error (deg, in [0, 180]) of states to the truth."""
     position = np.linalg.norm(
         np.asarray(translation, dtype=np.float64) - np.asarray(true_translation), axis=-1
     )
-    heading_error = np.degrees(np.abs(wrap(np.asarray(heading, dtype=np.float64) - true_heading)))
+    heading_error = np.degrees(
+        np.abs(wrap_angle_np(np.asarray(heading, dtype=np.float64) - true_heading))
+    )
     return position, heading_error
 
 
@@ -111,7 +110,7 @@ def draw_wrong_states(
     headings.append(true_heading + np.radians(rng.normal(0.0, 10.0, n)))
 
     translation = np.concatenate(translations)
-    heading = wrap(np.concatenate(headings))
+    heading = wrap_angle_np(np.concatenate(headings))
     kind = np.repeat(np.arange(len(KINDS)), n)
     position_error, heading_error = pose_errors(translation, heading, t0, true_heading)
     return WrongStates(
@@ -138,7 +137,7 @@ def with_states(
     )
     return WrongStates(
         translation=np.concatenate([states.translation, translation]),
-        heading=np.concatenate([states.heading, wrap(heading)]),
+        heading=np.concatenate([states.heading, wrap_angle_np(heading)]),
         shape=np.concatenate([states.shape, shape]),
         kind=np.concatenate([states.kind, np.full(len(heading), len(KINDS))]),
         position_error=np.concatenate([states.position_error, position_error]),
