@@ -47,15 +47,15 @@ class StereoConfig:
 
     matcher: str = "sgbm"  # "sgbm" | "elas"
     mode: str = "sgbm_3way"  # OpenCV StereoSGBM mode: "sgbm" | "sgbm_3way" | "hh" | "hh4"
-    min_disparity: int = 0
-    num_disparities: int = 128
-    block_size: int = 5
-    p1_factor: int = 8
-    p2_factor: int = 32
-    pre_filter_cap: int = 15
-    uniqueness_ratio: int = 15
-    speckle_window_size: int = 200
-    speckle_range: int = 2
+    min_disparity: int = 0  # smallest disparity searched [px]
+    num_disparities: int = 128  # disparity range searched [px], a multiple of 16
+    block_size: int = 5  # matching window side [px], odd
+    p1_factor: int = 8  # SGBM P1 = factor * channels * block_size^2 (small jumps)
+    p2_factor: int = 32  # SGBM P2 = factor * channels * block_size^2 (large jumps)
+    pre_filter_cap: int = 15  # clip of the x-derivative prefilter (OpenCV)
+    uniqueness_ratio: int = 15  # best cost must beat the second by this [%]
+    speckle_window_size: int = 200  # largest speckle removed [px area]
+    speckle_range: int = 2  # disparity variation within a speckle [px]
     left_right_max_diff: float = 1.0  # left-right consistency tolerance in pixels (< 0: off)
     sigma_disparity_px: float = 1.0  # sigma_disp of the paper's error propagation
     max_depth_m: float = 80.0  # points farther away (disparity below fB/80 ~ 5 px) are dropped
@@ -78,11 +78,11 @@ class StereoConfig:
 class SceneConfig:
     """Ground plane and free-space grid (paper, "Scene layout")."""
 
-    ransac_iterations: int = 500
-    ransac_inlier_m: float = 0.10
+    ransac_iterations: int = 500  # ground-plane RANSAC hypotheses
+    ransac_inlier_m: float = 0.10  # inlier distance to the plane [m]
     ransac_max_depth_m: float = 30.0  # only nearer points vote (their heights are accurate)
     ransac_min_inlier_fraction: float = 0.10  # of the candidates (points below the camera)
-    prior_camera_height_m: float = 1.65
+    prior_camera_height_m: float = 1.65  # expected camera height above the road [m] (KITTI)
     camera_height_tolerance_m: float = 0.6  # accepted planes: |d - prior| <= this
     max_plane_tilt_deg: float = 15.0  # accepted planes: angle(n, -y_C) <= this
     ground_sigma_factor: float = 2.0  # ground point: |height| <= max(inlier, k * sigma_height)
@@ -90,7 +90,7 @@ class SceneConfig:
     cell_size_m: float = 0.25  # l_Phi
     grid_range_m: float = 60.0  # along x_G, from the camera foot
     grid_lateral_m: float = 30.0  # along y_G, to each side
-    max_vehicle_points: int = 2000
+    max_vehicle_points: int = 2000  # points per vehicle kept for E_3D (subsampled)
     vehicle_cluster_cell_m: float = 0.3  # bird's-eye connectivity used to drop leaking points
     seed: int = 0  # RANSAC sampling
 
@@ -109,7 +109,7 @@ class ShapeConfig:
     """Active Shape Model (paper, "Subcategory-aware shape prior"; n_s = 3)."""
 
     asm_path: str = ""  # empty: the template-learned default shipped with the package
-    n_components: int = 3
+    n_components: int = 3  # n_s, ASM components fitted per vehicle (paper: 3)
 
     def __post_init__(self):
         _positive("n_components", self.n_components)
@@ -131,14 +131,15 @@ class EnergyConfig:
     ``terms`` list overrides it with any subset of ENERGY_TERMS.
     """
 
+    # the paper's ablation: base | base_s | base_s_p_o | base_k_w | full | full_refine
     variant: str = "full"
-    terms: tuple[str, ...] = ()
-    w_3d: float = 1.0
-    w_keypoint: float = 1.0
-    w_wireframe: float = 1.0
-    w_position: float = 1.0
-    w_orientation: float = 1.0
-    w_shape: float = 1.0
+    terms: tuple[str, ...] = ()  # explicit term list overriding the variant (empty: the variant's)
+    w_3d: float = 1.0  # weight of E_3D, point-to-surface Huber (paper: 1)
+    w_keypoint: float = 1.0  # weight of E_K, keypoint heatmaps (paper: 1)
+    w_wireframe: float = 1.0  # weight of E_W, wireframe heatmaps (paper: 1)
+    w_position: float = 1.0  # weight of E_P, free-space position prior (paper: 1)
+    w_orientation: float = 1.0  # weight of E_O, CNN viewpoint prior (paper: 1)
+    w_shape: float = 1.0  # weight of E_S, subcategory shape prior (paper: 1)
     sigma_model_m: float = 0.10  # sigma_M, ASM generalisation error
     heatmap_size: int = 56  # resolution the energies sample heatmaps at
     # Beyond the paper (0 = the paper): zero pixels around each CNN heatmap, so that model
@@ -165,13 +166,13 @@ class EnergyConfig:
 class SMCConfig:
     """Sequential Monte Carlo (paper, "Inference"; n_p = 200, n_it = 10, n_b = 10)."""
 
-    n_particles: int = 200
-    n_iterations: int = 10
-    n_seeds: int = 10
-    heading_interval_deg: float = 180.0
-    position_interval_m: float = 1.5
-    shape_interval: float = 3.0
-    shrink: float = 0.85
+    n_particles: int = 200  # n_p, particles per population (paper: 200)
+    n_iterations: int = 10  # n_it, populations after the first (paper: 10)
+    n_seeds: int = 10  # n_b, seeds kept per population (paper: 10)
+    heading_interval_deg: float = 180.0  # w_0 heading half-width [deg] (paper: 180)
+    position_interval_m: float = 1.5  # w_0 position half-width, both axes [m] (paper: 1.5)
+    shape_interval: float = 3.0  # w_0 half-width of each shape coefficient [sigmas] (paper: 3)
+    shrink: float = 0.85  # half-widths shrink by this per population (paper: 0.85)
     # Each seed is the first of its own offspring (and s_0^1 the first initial particle), so
     # the population's best energy never increases; False: all offspring are fresh draws.
     keep_seeds: bool = True
@@ -185,12 +186,13 @@ class SMCConfig:
     # Optional gradient refinement of the final seeds (beyond the paper; off by default).
     refine: bool = False
     refine_method: str = "adam"  # "adam" | "lbfgs" (both from optax)
-    refine_steps: int = 50
-    refine_learning_rate: float = 0.01
+    refine_steps: int = 50  # optimiser steps of the refinement
+    refine_learning_rate: float = 0.01  # step size of the refinement
     # Padding for vmap over vehicles: per-vehicle point counts are padded to the smallest
     # bucket that holds them, the vehicle count to the smallest vehicle bucket (one compilation
     # per bucket pair); beyond the largest bucket, the next multiple of it.
     point_buckets: tuple[int, ...] = (256, 512, 1024, 2048, 4096)
+    # vehicle counts compiled for (see point_buckets)
     vehicle_buckets: tuple[int, ...] = (1, 2, 4, 8, 16, 32)
     # Vehicles evaluated at once inside the compiled call (lax.map with this batch size over a
     # vmap): bounds memory, which grows with vehicles x particles x energy temporaries. 0: all.
@@ -244,7 +246,7 @@ class CNNConfig:
     # fall back to uninformative observations)
     weights: str = "shipped"
     width: str = "narrow"  # "vgg19" | "narrow"
-    input_size: int = 224
+    input_size: int = 224  # crop side [px] (paper: 224; multiple of 16)
     viewpoint_levels: tuple[int, ...] = (8, 16, 32, 64)  # hierarchical bins, coarse to fine
     preprocessing: str = "centre"  # "centre" | "torchvision" | "caffe" (imported VGG19)
     freeze_input_branch: bool = False  # paper: frozen (ImageNet-initialised); here from scratch
@@ -255,28 +257,28 @@ class CNNConfig:
     # Training (paper: Adam beta1 0.9, beta2 0.999, lr 1e-4, batch 50, x0.1 after 5 epochs
     # without validation improvement, dropout 0.5 on the FC layers).
     learning_rate: float = 1e-4
-    adam_b1: float = 0.9
-    adam_b2: float = 0.999
-    batch_size: int = 50
-    epochs: int = 30
-    plateau_patience: int = 5
-    plateau_factor: float = 0.1
-    dropout_rate: float = 0.5
+    adam_b1: float = 0.9  # Adam beta1 (paper: 0.9)
+    adam_b2: float = 0.999  # Adam beta2 (paper: 0.999)
+    batch_size: int = 50  # crops per step (paper: 50)
+    epochs: int = 30  # training epochs
+    plateau_patience: int = 5  # epochs without validation gain before the step shrinks (paper: 5)
+    plateau_factor: float = 0.1  # learning-rate factor at a plateau (paper: 0.1)
+    dropout_rate: float = 0.5  # dropout on the FC layers (paper: 0.5)
     # Augmentation (paper): occluding clip of 0-20% of the box width, gamma in [0.1, 2.0].
     max_occlusion: float = 0.2
-    gamma_min: float = 0.1
-    gamma_max: float = 2.0
+    gamma_min: float = 0.1  # smallest gamma of the augmentation (paper: 0.1)
+    gamma_max: float = 2.0  # largest gamma of the augmentation (paper: 2.0)
     # Targets and loss (not in the paper; see vehrecon_jax/cnn/train.py).
     keypoint_sigma: float = 0.02  # Gaussian blob sigma, fraction of the crop size
-    wireframe_sigma: float = 0.012
+    wireframe_sigma: float = 0.012  # wireframe line sigma, fraction of the crop size
     heatmap_pos_weight: float = 10.0  # BCE weight 1 + w * target against the sparse positives
-    heatmap_loss_weight: float = 1.0
+    heatmap_loss_weight: float = 1.0  # weight of the heatmap losses beside viewpoint and type
     # Rendered training data (vehrecon_jax/cnn/training_data.py).
     n_train: int = 2000
-    n_val: int = 300
+    n_val: int = 300  # rendered validation crops
     train_template_seed: int = 0  # template vehicle set for training crops
     val_template_seed: int = 1  # a different (held-out) set for validation crops
-    seed: int = 0
+    seed: int = 0  # PRNG seed of initialisation, batches and augmentation
 
     @property
     def enabled(self) -> bool:
@@ -340,15 +342,16 @@ class DetectConfig:
     max_depth_m: float = 40.0  # detector ignores points farther away
     bev_cell_m: float = 0.20  # bird's-eye occupancy cell for clustering
     min_cell_points: int = 3  # a cell is occupied with at least this many points
-    min_cluster_points: int = 150
+    min_cluster_points: int = 150  # fewer points: no vehicle
     min_length_m: float = 1.5  # longest footprint side (partly seen, truncated cars included)
-    max_length_m: float = 7.0
+    max_length_m: float = 7.0  # longest footprint side at most this [m]
     max_width_m: float = 3.0  # shorter footprint side
     min_top_m: float = 0.9  # the cluster's top (95th percentile height) must lie in [min, max]
-    max_top_m: float = 2.2
+    max_top_m: float = 2.2  # ... and at most this [m]
     split_length_m: float = 5.5  # longer clusters are cut at their deepest valley
+    # cut where the point profile falls below this times the lower peak
     split_valley_ratio: float = 0.25
-    min_box_height_px: float = 15.0
+    min_box_height_px: float = 15.0  # image boxes lower than this are dropped [px]
     min_box_width_m: float = 0.4  # box width at the cluster's depth (rejects poles, signs)
     max_box_height_m: float = 2.4  # box height at the cluster's depth (rejects poles, signs)
 
@@ -370,14 +373,14 @@ VARIANTS = ("base", "base_s", "base_s_p_o", "base_k_w", "full", "full_refine")
 
 @dataclasses.dataclass(frozen=True)
 class Config:
-    stereo: StereoConfig = StereoConfig()
-    scene: SceneConfig = SceneConfig()
-    shape: ShapeConfig = ShapeConfig()
-    energy: EnergyConfig = EnergyConfig()
-    smc: SMCConfig = SMCConfig()
-    cnn: CNNConfig = CNNConfig()
-    detect: DetectConfig = DetectConfig()
-    seed: int = 0
+    stereo: StereoConfig = StereoConfig()  # section [stereo]
+    scene: SceneConfig = SceneConfig()  # section [scene]
+    shape: ShapeConfig = ShapeConfig()  # section [shape]
+    energy: EnergyConfig = EnergyConfig()  # section [energy]
+    smc: SMCConfig = SMCConfig()  # section [smc]
+    cnn: CNNConfig = CNNConfig()  # section [cnn]
+    detect: DetectConfig = DetectConfig()  # section [detect]
+    seed: int = 0  # PRNG seed of the sampler: the same seed gives the same result
 
 
 def _check_type(value: Any, annotation: Any) -> bool:

@@ -414,3 +414,79 @@ def test_real_kitti_frames(shared_data, tmp_path):
     assert moderate["velodyne_rmse_median_m"] == pytest.approx(expected, abs=1e-5)
     assert results["easy"]["n_gt"] == 0 and results["easy"]["t25"] is None
     assert results["settings"]["rig_for_depth_sigma"]["fx"] == pytest.approx(707.0493)
+
+
+def test_prints_the_devkit_block_without_json(tmp_path, capsys):
+    gt_root, pred_dir = write_dataset(tmp_path)
+    assert main(["evaluate", "--pred", str(pred_dir), "--gt", str(gt_root)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    start = lines.index("Car AP@0.70, 0.70, 0.70:")
+    assert lines[start + 1].startswith("bbox AP:100.0000, 100.0000, 100.0000")
+    assert lines[start + 2].startswith("bev  AP:") and lines[start + 3].startswith("3d   AP:")
+    for header in ("Car AP_R40@0.70, 0.70, 0.70:", "Car AP@0.70, 0.50, 0.50:"):
+        assert header in lines
+    assert any(line.startswith("| easy | 50 |") for line in lines)  # the paper's tables follow
+
+
+def test_devkit_figures_in_the_json_agree_with_the_printout(tmp_path, capsys):
+    gt_root, pred_dir = write_dataset(tmp_path)
+    out = tmp_path / "eval.json"
+    assert run_cli(gt_root, pred_dir, out) == 0
+    results = json.loads(out.read_text())
+    strict_r40 = results["devkit"]["blocks"][0]["R40"]
+    printed = capsys.readouterr().out.splitlines()
+    row = printed[printed.index("Car AP_R40@0.70, 0.70, 0.70:") + 2]
+    values = [float(v) for v in row.split(":", 1)[1].split(",")]
+    assert values == pytest.approx(
+        [strict_r40["bev"][d] for d in ("easy", "moderate", "hard")], abs=1e-4
+    )
+    assert results["easy"]["ap_bev"] == strict_r40["bev"]["easy"]
+    # exact boxes of slot 4 and the moderate cars, 1 m off for slot 3: bev below bbox
+    assert 0 < strict_r40["bev"]["easy"] < results["easy"]["ap"]
+
+
+def test_split_file_selects_frames(tmp_path, capsys):
+    gt_root, pred_dir = write_dataset(tmp_path)
+    split = tmp_path / "val.txt"
+    split.write_text("000000\n000001\n\n# a comment\n")
+    out = tmp_path / "eval.json"
+    assert run_cli(gt_root, pred_dir, out, "--split", str(split)) == 0
+    assert json.loads(out.read_text())["easy"]["n_gt"] == 10
+    assert "fewer than 40" in capsys.readouterr().err  # 10 easy cars: R40 warned about
+    split.write_text("../000000\n")
+    assert run_cli(gt_root, pred_dir, out, "--split", str(split)) == 2
+    err = capsys.readouterr().err
+    assert "val.txt:1" in err and "not a frame id" in err
+
+
+def test_plots_write_the_error_figures(tmp_path, capsys):
+    gt_root, pred_dir = write_dataset(tmp_path)
+    plots = tmp_path / "plots"
+    assert (
+        main(
+            [
+                "evaluate",
+                "--pred",
+                str(pred_dir),
+                "--gt",
+                str(gt_root),
+                "--plots",
+                str(plots),
+                "--compare",
+                f"again={pred_dir}",
+            ]
+        )
+        == 0
+    )
+    for name in ("heading_error_histogram", "cumulative_errors", "error_by_distance"):
+        data = (plots / f"{name}.png").read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    assert main(["evaluate", "--pred", str(pred_dir), "--gt", str(gt_root), "--compare", "x"]) == 2
+    assert "NAME=PRED" in capsys.readouterr().err
+
+
+def test_cumulative_share_by_hand():
+    from vehrecon_jax.eval.figures import cumulative_share
+
+    share = cumulative_share(np.array([0.1, 0.3, 0.3, 0.9]), np.array([0.0, 0.1, 0.3, 1.0]))
+    np.testing.assert_allclose(share, [0.0, 25.0, 75.0, 100.0])

@@ -14,21 +14,26 @@ import json
 import shlex
 from pathlib import Path
 
+from vehrecon_jax.commands import SUMMARIES, output_file
 from vehrecon_jax.errors import InputError
 
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "bench",
-        help="benchmark the energies and the sampler (particles/s, s per vehicle)",
+        help=SUMMARIES["bench"],
         description="Throughput of every energy term and variant, the whole SMC per variant, "
         "baselines (NumPy reference, trimesh, plain JAX), FLOP rate vs a measured matmul, and "
         "scaling in points, faces and vehicles, on the standard workload (P = 2000, the learned "
         "shape model, 200 particles).",
     )
-    parser.add_argument("--json", type=Path, help="write the results to this JSON file")
     parser.add_argument(
-        "--markdown", type=Path, help="update the generated section of this Markdown file"
+        "--json", type=output_file(".json"), help="write the results to this JSON file"
+    )
+    parser.add_argument(
+        "--markdown",
+        type=output_file(".md"),
+        help="update the generated section of this Markdown file",
     )
     parser.add_argument("--plots", type=Path, help="write the PNG plots into this folder")
     parser.add_argument(

@@ -5,11 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from vehrecon_jax.commands import SUMMARIES
+
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "demo",
-        help="render a few stereo frames, reconstruct their vehicles, evaluate, draw",
+        help=SUMMARIES["demo"],
         description="Renders KITTI-like stereo frames of procedurally generated vehicles (nothing "
         "from ../shared), runs stereo matching, ground plane, free space, the stereo detector and "
         "the SMC sampler, evaluates against the rendered ground truth and writes pictures.",

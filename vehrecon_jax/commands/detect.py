@@ -6,6 +6,7 @@ import argparse
 import logging
 from pathlib import Path
 
+from vehrecon_jax.commands import SUMMARIES, output_file
 from vehrecon_jax.config import load_config
 from vehrecon_jax.data.kitti import read_calib, read_labels, read_stereo_pair, write_image
 from vehrecon_jax.detect.detections_file import read_detections, write_detections
@@ -21,7 +22,7 @@ log = logging.getLogger(__name__)
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "detect",
-        help="detect vehicles (boxes + masks) in a stereo frame",
+        help=SUMMARIES["detect"],
         description="Detect vehicles in the left image and write them in the detections format "
         "(docs/detections_format.md). Sources: 'stereo' (weight-free: ground removal and "
         "bird's-eye clustering), 'labels' (KITTI label file given with --labels; masks = box "
@@ -31,11 +32,23 @@ def register(subparsers) -> None:
     parser.add_argument("--left", type=Path, required=True, help="left (reference) image")
     parser.add_argument("--right", type=Path, required=True, help="right image")
     parser.add_argument("--calib", type=Path, required=True, help="KITTI calibration (P2, P3)")
-    parser.add_argument("--out", type=Path, required=True, help="output detections JSON")
+    parser.add_argument(
+        "--out", type=output_file(".json"), required=True, help="output detections JSON"
+    )
     parser.add_argument("--source", help="stereo | labels | PATH (overrides [detect].source)")
     parser.add_argument("--labels", type=Path, help="KITTI label file, for --source labels")
-    parser.add_argument("--mask-format", choices=("rle", "png"), default="rle")
-    parser.add_argument("--overlay", type=Path, help="also save the detections drawn on the image")
+    parser.add_argument(
+        "--mask-format",
+        choices=("rle", "png"),
+        default="rle",
+        help="how masks are stored: COCO run-length strings inside the JSON, or one PNG per "
+        "detection beside it",
+    )
+    parser.add_argument(
+        "--overlay",
+        type=output_file(".png", ".jpg", ".jpeg"),
+        help="also save the detections drawn on the image",
+    )
     parser.add_argument("--config", type=Path, help="TOML config")
     parser.set_defaults(run=run)
 

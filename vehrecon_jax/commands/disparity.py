@@ -7,6 +7,7 @@ import dataclasses
 import time
 from pathlib import Path
 
+from vehrecon_jax.commands import SUMMARIES, output_file
 from vehrecon_jax.config import load_config
 from vehrecon_jax.data.kitti import read_disparity_png, read_stereo_pair, write_disparity_png
 from vehrecon_jax.stereo.disparity import compute_disparity
@@ -16,14 +17,16 @@ from vehrecon_jax.stereo.disparity_metrics import d1_error
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "disparity",
-        help="compute the disparity of a rectified stereo pair (KITTI 16-bit PNG)",
+        help=SUMMARIES["disparity"],
         description="Match a rectified pair (left image = reference) and write the disparity as a "
         "KITTI 16-bit PNG (value = disparity x 256, 0 = invalid). With --ground-truth, also print "
         "the KITTI D1 error and the density.",
     )
     parser.add_argument("--left", type=Path, required=True, help="left (reference) image")
     parser.add_argument("--right", type=Path, required=True, help="right image")
-    parser.add_argument("--out", type=Path, required=True, help="output disparity PNG")
+    parser.add_argument(
+        "--out", type=output_file(".png"), required=True, help="output disparity PNG"
+    )
     parser.add_argument("--matcher", choices=("sgbm", "elas"), help="overrides [stereo].matcher")
     parser.add_argument("--config", type=Path, help="TOML config ([stereo] section)")
     parser.add_argument("--ground-truth", type=Path, help="KITTI disparity PNG to score against")

@@ -23,18 +23,19 @@ from pathlib import Path
 
 import numpy as np
 
+from vehrecon_jax.commands import SUMMARIES, output_file
 from vehrecon_jax.errors import InputError
 
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "eval-cnn",
-        help="validation figures of CNN weights on rendered held-out crops",
+        help=SUMMARIES["eval-cnn"],
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--weights", type=Path, required=True, help="weights folder (cnn.json)")
-    parser.add_argument("--json", type=Path, required=True, help="output JSON file")
+    parser.add_argument("--json", type=output_file(".json"), required=True, help="output JSON file")
     parser.add_argument("--n-val", type=int, help="crops to render (default: as in training)")
     parser.add_argument("--template-seed", type=int, help="template vehicle set to render")
     parser.add_argument("--seed", type=int, default=10_000, help="rendering seed")
@@ -44,8 +45,8 @@ def register(subparsers) -> None:
         type=Path,
         help="cache folder of the CAD registrations (default: cad_keypoints/ beside --json)",
     )
-    parser.add_argument("--batch-size", type=int, default=32)
-    parser.add_argument("--quiet", action="store_true")
+    parser.add_argument("--batch-size", type=int, default=32, help="crops per forward pass")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(run=run)
 
 

@@ -1,5 +1,6 @@
-"""``vehrecon evaluate``: the paper's pose and shape metrics and the devkit's AP / AOS / OS for a
-folder of KITTI-format predictions (see :mod:`vehrecon_jax.eval.kitti_results`).
+"""``vehrecon evaluate``: the KITTI devkit's detection block (bbox / bev / 3d AP and AOS, R11 and
+R40) and the paper's pose and shape tables for a folder of KITTI-format predictions (see
+:mod:`vehrecon_jax.eval.kitti_results` and :mod:`vehrecon_jax.eval.devkit_block`).
 """
 
 from __future__ import annotations
@@ -9,9 +10,16 @@ import json
 import sys
 from pathlib import Path
 
+from vehrecon_jax.commands import SUMMARIES, output_file
 from vehrecon_jax.data.atomic import atomic_write_text
 from vehrecon_jax.errors import InputError
-from vehrecon_jax.eval.kitti_results import DEFAULT_POSE_TYPES, MATCH_TYPES, evaluate_folder
+from vehrecon_jax.eval.devkit_block import devkit_text, few_objects_warnings
+from vehrecon_jax.eval.kitti_results import (
+    DEFAULT_POSE_TYPES,
+    MATCH_TYPES,
+    evaluate_folder,
+    read_split,
+)
 from vehrecon_jax.eval.matching import DEFAULT_MATCH_IOU
 from vehrecon_jax.eval.tables import markdown_report
 
@@ -19,17 +27,53 @@ from vehrecon_jax.eval.tables import markdown_report
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "evaluate",
-        help="score KITTI-format predictions against reference labels",
+        help=SUMMARIES["evaluate"],
         description="Reads PRED/label_2/<id>.txt (KITTI result rows with score) and the "
-        "reference labels of the same frames under KITTI_ROOT; writes one JSON object per "
-        "difficulty (easy, moderate, hard) with the paper's columns (t25, t50, t75, theta5, "
-        "theta10, theta22_5, t75_theta5, median_t_m, mad_t_m, median_theta_deg, mad_theta_deg, "
-        "lateral/longitudinal, distance bins, dimension errors, Velodyne RMSE) and the devkit's "
-        "ap, aos, os (percent, 40 recall positions, cars, IoU 0.7), and prints Markdown tables.",
+        "reference labels of the same frames under GT_ROOT. Prints the KITTI devkit's detection "
+        "block (Car AP for bbox, bev and 3d, and AOS; R11 and R40; overlaps 0.7/0.7/0.7 and "
+        "0.7/0.5/0.5; easy, moderate, hard), then the paper's tables as Markdown (t25, t50, "
+        "t75, theta5, theta10, theta22.5, t75+theta5, median and MAD of the position and "
+        "heading errors, lateral/longitudinal, distance bins, dimension errors, Velodyne RMSE). "
+        "With --json, writes all of it as one JSON object per difficulty plus 'devkit'.",
     )
     parser.add_argument("--pred", type=Path, required=True, help="prediction folder (label_2/)")
-    parser.add_argument("--gt", type=Path, required=True, help="KITTI root with label_2/")
-    parser.add_argument("--json", type=Path, required=True, help="output JSON file")
+    parser.add_argument(
+        "--gt",
+        type=Path,
+        required=True,
+        metavar="GT_ROOT",
+        help="reference root: a KITTI-layout folder with label_2/ (or training/label_2/)",
+    )
+    parser.add_argument(
+        "--json", type=output_file(".json"), help="also write every figure to this JSON file"
+    )
+    parser.add_argument(
+        "--split",
+        type=Path,
+        help="evaluate only the frame ids listed in this file, one per line (KITTI's "
+        "ImageSets/val.txt layout)",
+    )
+    parser.add_argument(
+        "--plots",
+        type=Path,
+        metavar="DIR",
+        help="write error figures here: heading-error histogram, cumulative position and "
+        "heading error curves and errors by distance (moderate cars), one curve per "
+        "prediction folder (--pred and each --compare)",
+    )
+    parser.add_argument(
+        "--compare",
+        action="append",
+        default=[],
+        metavar="NAME=PRED",
+        help="another prediction folder drawn beside --pred in the --plots figures "
+        "(repeatable), e.g. --compare base=runs/base",
+    )
+    parser.add_argument(
+        "--name",
+        default="pred",
+        help="the name of --pred in the --plots legends",
+    )
     parser.add_argument(
         "--match-iou",
         type=float,
@@ -83,21 +127,44 @@ def run(args: argparse.Namespace) -> int:
             "--pose-types",
             f"must list types among {', '.join(MATCH_TYPES)}; got {args.pose_types!r}",
         )
+    if args.frames and args.split:
+        raise InputError("--split", "give either --frames or --split, not both")
     frames = [f.strip() for f in args.frames.split(",") if f.strip()] if args.frames else None
-    results = evaluate_folder(
-        args.pred,
-        args.gt,
+    if args.split:
+        frames = read_split(args.split)
+    compare = [_named_folder(text) for text in args.compare]
+    if compare and not args.plots:
+        raise InputError("--compare", "only used by the --plots figures; add --plots DIR")
+    settings = dict(
         frames=frames,
         missing="refuse" if args.refuse_missing else "miss",
         match_iou=args.match_iou,
         velodyne=args.velodyne,
         box_margin_m=args.box_margin,
         pose_types=pose_types,
+        per_vehicle=bool(args.plots),
     )
+    results = evaluate_folder(args.pred, args.gt, **settings)
     results["settings"]["pred"] = str(args.pred)
     results["settings"]["gt"] = str(args.gt)
-    atomic_write_text(args.json, json.dumps(results, indent=2, allow_nan=False) + "\n")
+    if args.split:
+        results["settings"]["split"] = str(args.split)
+    if args.json:
+        atomic_write_text(args.json, json.dumps(results, indent=2, allow_nan=False) + "\n")
+    print(devkit_text(results["devkit"]))
     print(markdown_report(results), end="")
+    for line in few_objects_warnings(results["devkit"]):
+        print(f"warning: {line}", file=sys.stderr)
+    if args.plots:
+        runs = {args.name: results["vehicles"]}
+        for name, folder in compare:
+            if name in runs:
+                raise InputError("--compare", f"the name {name!r} is given twice")
+            runs[name] = evaluate_folder(folder, args.gt, **settings)["vehicles"]
+        from vehrecon_jax.eval.figures import error_figures
+
+        for path in error_figures(args.plots, runs):
+            print(f"wrote {path}")
     absent = results["missing_predictions"]
     if absent:
         shown = ", ".join(absent[:10]) + (", ..." if len(absent) > 10 else "")
@@ -107,3 +174,10 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return 0
+
+
+def _named_folder(text: str) -> tuple[str, Path]:
+    name, sep, folder = text.partition("=")
+    if not sep or not name.strip() or not folder.strip():
+        raise InputError("--compare", f"expected NAME=PRED, got {text!r}")
+    return name.strip(), Path(folder.strip())

@@ -5,13 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from vehrecon_jax.commands import SUMMARIES
 from vehrecon_jax.data.kitti import KittiDataset, read_calib
 
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "info",
-        help="summarise a KITTI-layout root or a calibration file",
+        help=SUMMARIES["info"],
         description="Print the frames of a KITTI-layout root (with the files each has) or the "
         "stereo rig of a calibration file.",
     )

@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+from vehrecon_jax.commands import SUMMARIES, output_file
 from vehrecon_jax.data.atomic import atomic_write_text
 from vehrecon_jax.errors import InputError
 
@@ -25,7 +26,7 @@ LOG = logging.getLogger(__name__)
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "learn-asm",
-        help="learn the shape model (ASM) from CAD meshes or the procedural templates",
+        help=SUMMARIES["learn-asm"],
         description=__doc__.split("\n\n", 1)[1],
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -39,7 +40,7 @@ def register(subparsers) -> None:
     )
     parser.add_argument(
         "--out",
-        type=Path,
+        type=output_file(".npz"),
         required=True,
         metavar="FILE",
         help="asset to write (npz); the report goes to FILE.report.json",
@@ -82,6 +83,9 @@ def run(args: argparse.Namespace) -> int:
     command = "vehrecon learn-asm " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else ""
     if args.max_components < 1:
         raise InputError("--max-components", "must be >= 1")
+    if args.limit is not None and args.limit < 3:
+        # PCA needs two exemplars, and the held-out RMSE of the report leaves one out
+        raise InputError("--limit", f"needs at least 3 CAD models, got {args.limit}")
     if args.cad:
         for folder in args.cad:
             if not folder.is_dir():

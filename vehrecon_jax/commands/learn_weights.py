@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vehrecon_jax.commands import SUMMARIES, output_file
 from vehrecon_jax.config import VARIANTS
 from vehrecon_jax.errors import InputError
 from vehrecon_jax.inference.wrong_states import MIN_HEADING_DEG, MIN_POSITION_M
@@ -53,14 +54,16 @@ def _field(term: str) -> str:
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "learn-weights",
-        help="learn the relative weights of the energy terms on rendered scenes",
+        help=SUMMARIES["learn-weights"],
         description="Learn the energy's term weights (the paper's future work) by ranking each "
         "vehicle's true state against wrong ones (perturbed poses, front/back flips, the "
         "sampler's own estimates): a convex softmax ranking loss, rounds of fresh hard "
         "negatives, bootstrap intervals. Use rendered scenes of the learning part only.",
     )
     parser.add_argument("--root", type=Path, required=True, help="KITTI-layout scenes with labels")
-    parser.add_argument("--out", type=Path, required=True, help="output TOML (weights.toml)")
+    parser.add_argument(
+        "--out", type=output_file(".toml"), required=True, help="output TOML (weights.toml)"
+    )
     parser.add_argument(
         "--variant", choices=VARIANTS, default="full", help="energy variant (default full)"
     )

@@ -24,6 +24,7 @@ from pathlib import Path
 import jax
 from tqdm import tqdm
 
+from vehrecon_jax.commands import SUMMARIES
 from vehrecon_jax.config import (
     VARIANTS,
     Config,
@@ -42,7 +43,7 @@ log = logging.getLogger("vehrecon.reconstruct")
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "reconstruct",
-        help="reconstruct the vehicles of every frame of a KITTI-layout root",
+        help=SUMMARIES["reconstruct"],
         description="Fit the shape model to every detected vehicle of each frame and write KITTI "
         "label_2 files and JSON states. Frame ids are the stems of image_2/*.png.",
     )

@@ -29,6 +29,7 @@ import logging
 import time
 from pathlib import Path
 
+from vehrecon_jax.commands import SUMMARIES
 from vehrecon_jax.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -37,7 +38,7 @@ log = logging.getLogger(__name__)
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "scene-crops",
-        help="render CNN training crops from street scenes of CAD meshes (KITTI-style boxes)",
+        help=SUMMARIES["scene-crops"],
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vehrecon_jax.commands import SUMMARIES
 from vehrecon_jax.data.atomic import atomic_write_text
 from vehrecon_jax.errors import InputError
 from vehrecon_jax.synth.vehicles import registered_keypoints_function as annotation_function
@@ -27,7 +28,7 @@ log = logging.getLogger(__name__)
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "synth",
-        help="render stereo frames with ground truth in the KITTI object layout",
+        help=SUMMARIES["synth"],
         description="Render KITTI-like stereo frames (road, kerbs, buildings, 1-8 vehicles from "
         "the given CAD meshes) with labels, calib, simulated 64-beam LiDAR and ground-truth "
         "extras (disparity, instance masks, parts, vehicle records).",
@@ -43,8 +44,12 @@ def register(subparsers) -> None:
         help="folders of ApolloCar3D JSON files and/or Gazebo model folders (OBJ/DAE)",
     )
     parser.add_argument("--start", type=int, default=0, help="first frame index (default 0)")
-    parser.add_argument("--min-vehicles", type=int, default=1)
-    parser.add_argument("--max-vehicles", type=int, default=8)
+    parser.add_argument(
+        "--min-vehicles", type=int, default=1, help="fewest vehicles placed in a frame"
+    )
+    parser.add_argument(
+        "--max-vehicles", type=int, default=8, help="most vehicles placed in a frame"
+    )
     parser.add_argument("--no-lidar", action="store_true", help="skip the velodyne sweep")
     parser.add_argument(
         "--workers",

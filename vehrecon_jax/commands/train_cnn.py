@@ -48,6 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vehrecon_jax.commands import SUMMARIES
 from vehrecon_jax.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -56,7 +57,7 @@ log = logging.getLogger(__name__)
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "train-cnn",
-        help="train the multi-branch CNN on rendered crops",
+        help=SUMMARIES["train-cnn"],
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -64,9 +65,15 @@ def register(subparsers) -> None:
     parser.add_argument("--config", type=Path, help="TOML config ([cnn] section is used)")
     parser.add_argument("--width", choices=("narrow", "vgg19"), help="override [cnn].width")
     parser.add_argument("--input-size", type=int, help="crop size (multiple of 16)")
-    parser.add_argument("--epochs", type=int)
-    parser.add_argument("--batch-size", type=int)
-    parser.add_argument("--learning-rate", type=float)
+    parser.add_argument("--epochs", type=int, help="training epochs (default: [cnn] epochs, 30)")
+    parser.add_argument(
+        "--batch-size", type=int, help="crops per step (default: [cnn] batch_size, 50)"
+    )
+    parser.add_argument(
+        "--learning-rate",
+        type=float,
+        help="Adam step size (default: [cnn] learning_rate, 1e-4, the paper's)",
+    )
     parser.add_argument("--n-train", type=int, help="rendered training crops")
     parser.add_argument("--n-val", type=int, help="rendered validation crops")
     parser.add_argument("--time-limit-min", type=float, help="stop after this many minutes")

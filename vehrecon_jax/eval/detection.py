@@ -1,4 +1,5 @@
-"""The official KITTI 2D detection metrics: AP and AOS with 40 recall positions, and OS = AOS / AP.
+"""The official KITTI detection metrics: AP (2D box, bird's-eye view, 3D) and AOS with 40 and 11
+recall positions, and OS = AOS / AP.
 
 A re-implementation, step by step, of the image-plane ("IMAGE" metric) branch of the devkit's
 ``evaluate_object_3d_offline.cpp`` (Geiger et al.; 40 recall positions since 2019), so that the
@@ -25,6 +26,18 @@ numbers are comparable with the leaderboard and with the paper's Tab. "Compariso
 4. ``AP_R40 = 100 * sum_{i=1}^{40} precision[i] / 40`` (and likewise AOS): recall position 0 is
    left out, as in the devkit's R40 output and in ``get_mAP_R40`` of the python port.
 
+``AP_R11 = 100 * sum_{i=0,4,...,40} precision[i] / 11`` is the older 11-point figure as the
+devkit's python port (OpenPCDet, mmdetection3d ``get_mAP``) computes it: every fourth of the 41
+recall positions of the same curve, position 0 included.
+
+``metric`` selects the overlap of the assignment: "bbox" the 2D box IoU above, "bev" and "3d" the
+rotated footprint and box IoU of :mod:`vehrecon_jax.eval.box3d_overlap` (devkit
+``groundBoxOverlap`` / ``box3DOverlap``). Everything else is shared: difficulty levels and
+detection heights are judged on the 2D boxes, for every metric, as in the devkit. For "bev" and
+"3d" DontCare areas suppress no false positive: the devkit measures them with the same 3D
+overlap, and DontCare rows carry no 3D box (dimensions -1 at -1000 m), so none ever qualifies;
+the python port skips the step for these metrics.
+
 Two consequences of the devkit's sampling are kept on purpose: the i-th threshold stands for
 recall ``i/40`` only when there are at least about 40 counted objects (with fewer, every TP
 advances one step of 1/40), and a perfect detector of exactly 40 objects leaves ``precision[40]``
@@ -50,6 +63,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from vehrecon_jax.eval.box3d_overlap import bev_overlap, box3d_overlap
 from vehrecon_jax.eval.difficulty import detection_height_px, exceeds_level, limits
 
 #: Recall positions of the precision curve (0, 1/40, ..., 1), the devkit's N_SAMPLE_PTS.
@@ -57,6 +71,9 @@ N_SAMPLE_POINTS = 41
 
 #: Neighbouring classes that are ignored, not counted as misses (devkit ``cleanData``).
 NEIGHBOUR_CLASS = {"car": "van", "pedestrian": "person_sitting"}
+
+#: Overlap measures of :func:`evaluate_detection` (the devkit's IMAGE, GROUND, BOX3D).
+METRICS = ("bbox", "bev", "3d")
 
 #: The devkit's marker for "no orientation estimate".
 INVALID_ALPHA = -10.0
@@ -73,6 +90,8 @@ class FrameObjects(NamedTuple):
       alpha: (N,) observation angle (radians).
       truncation, occlusion: (N,) ground-truth only (zeros for detections).
       scores: (N,) detection score (zeros for ground truth).
+      boxes_3d: (N, 7) ``x, y, z, h, w, l, rotation_y`` (the label's location, dimensions and
+        heading; :mod:`vehrecon_jax.eval.box3d_overlap`), needed by the "bev" and "3d" metrics.
     """
 
     types: tuple[str, ...]
@@ -81,6 +100,7 @@ class FrameObjects(NamedTuple):
     truncation: np.ndarray
     occlusion: np.ndarray
     scores: np.ndarray
+    boxes_3d: np.ndarray | None = None
 
     @classmethod
     def from_labels(cls, labels) -> FrameObjects:
@@ -96,6 +116,10 @@ class FrameObjects(NamedTuple):
                 [0.0 if label.score is None else label.score for label in labels],
                 dtype=np.float64,
             ),
+            boxes_3d=np.array(
+                [(*label.location, *label.dimensions, label.rotation_y) for label in labels],
+                dtype=np.float64,
+            ).reshape(-1, 7),
         )
 
     @property
@@ -104,15 +128,17 @@ class FrameObjects(NamedTuple):
 
 
 class DetectionResult(NamedTuple):
-    """AP / AOS / OS of one class at one difficulty.
+    """AP / AOS / OS of one class at one difficulty, for one overlap metric.
 
     Attributes:
-      ap, aos: percent; ``aos`` is None when some detection carries no orientation (alpha -10).
+      ap, aos: percent, 40 recall positions; ``aos`` is None when some detection carries no
+        orientation (alpha -10) or the metric is not "bbox".
       os: ``100 * aos / ap`` (None when AP is 0 or AOS is None).
       precision, orientation_similarity: (41,) the filtered curves (fractions).
       recall: (n_thresholds,) recall at each sampled score threshold.
       thresholds: the sampled score thresholds.
       n_gt: counted ground-truth objects (recall denominator).
+      ap_r11, aos_r11: the same curves at 11 recall positions (module docstring).
     """
 
     ap: float
@@ -123,6 +149,8 @@ class DetectionResult(NamedTuple):
     recall: np.ndarray
     thresholds: np.ndarray
     n_gt: int
+    ap_r11: float
+    aos_r11: float | None
 
 
 def box_overlap(a: np.ndarray, b: np.ndarray, criterion: int = -1) -> np.ndarray:
@@ -321,29 +349,50 @@ def average_r40(curve: np.ndarray) -> float:
     return float(np.sum(curve[1:N_SAMPLE_POINTS]) / (N_SAMPLE_POINTS - 1) * 100.0)
 
 
+def average_r11(curve: np.ndarray) -> float:
+    """``100 * sum_{i=0,4,...,40} curve[i] / 11`` (the python port's ``get_mAP``)."""
+    return float(np.sum(curve[0:N_SAMPLE_POINTS:4]) / 11.0 * 100.0)
+
+
+def metric_overlap(det: FrameObjects, gt: FrameObjects, metric: str) -> np.ndarray:
+    """(D, G) overlap of a frame's detections with its ground truth under ``metric``."""
+    if metric == "bbox":
+        return box_overlap(det.boxes, gt.boxes, criterion=-1)
+    if metric not in METRICS:
+        raise ValueError(f"metric must be one of {METRICS}, got {metric!r}")
+    if det.boxes_3d is None or gt.boxes_3d is None:
+        raise ValueError(f"the {metric!r} metric needs boxes_3d on detections and ground truth")
+    measure = bev_overlap if metric == "bev" else box3d_overlap
+    return measure(det.boxes_3d, gt.boxes_3d, criterion=-1)
+
+
 def evaluate_detection(
     ground_truth: Sequence[FrameObjects],
     detections: Sequence[FrameObjects],
     difficulty: str,
     class_name: str = "car",
     min_overlap: float = 0.7,
+    metric: str = "bbox",
 ) -> DetectionResult:
     """AP / AOS / OS (percent) of ``class_name`` at ``difficulty`` over paired frames.
 
     ``ground_truth[k]`` and ``detections[k]`` are the objects of the same frame (all classes;
-    detections need scores). The devkit's ``eval_class`` (module docstring).
+    detections need scores). The devkit's ``eval_class`` (module docstring) with the overlap
+    ``metric`` ("bbox", "bev" or "3d"); AOS only for "bbox".
     """
     if len(ground_truth) != len(detections):
         raise ValueError(
             f"{len(ground_truth)} ground-truth frames but {len(detections)} detection frames"
         )
-    compute_aos = not any(np.any(d.alpha == INVALID_ALPHA) for d in detections)
+    compute_aos = metric == "bbox" and not any(np.any(d.alpha == INVALID_ALPHA) for d in detections)
     cleaned, overlaps = [], []
     n_gt = 0
     tp_scores: list[float] = []
     for gt, det in zip(ground_truth, detections, strict=True):
         clean = clean_data(gt, det, difficulty, class_name)
-        overlap = box_overlap(det.boxes, gt.boxes, criterion=-1)
+        if metric != "bbox":
+            clean = clean._replace(dontcare=np.zeros((0, 4)))
+        overlap = metric_overlap(det, gt, metric)
         cleaned.append(clean)
         overlaps.append(overlap)
         n_gt += clean.n_gt
@@ -398,4 +447,6 @@ def evaluate_detection(
         recall=recall,
         thresholds=np.asarray(thresholds, dtype=np.float64),
         n_gt=n_gt,
+        ap_r11=average_r11(precision),
+        aos_r11=average_r11(orientation) if compute_aos else None,
     )

@@ -42,7 +42,8 @@ import trimesh
 
 from vehrecon_jax.data.kitti import Calibration, Label, read_calib, read_labels, read_velodyne
 from vehrecon_jax.errors import InputError
-from vehrecon_jax.eval.detection import FrameObjects, evaluate_detection
+from vehrecon_jax.eval.detection import FrameObjects
+from vehrecon_jax.eval.devkit_block import devkit_evaluation
 from vehrecon_jax.eval.difficulty import DIFFICULTIES, within_level
 from vehrecon_jax.eval.matching import DEFAULT_MATCH_IOU, match_by_iou
 from vehrecon_jax.eval.pose import (
@@ -114,6 +115,28 @@ def resolve_label_root(root: str | Path) -> Path:
         if (candidate / "label_2").is_dir():
             return candidate
     raise InputError(root, "no label_2/ folder (nor training/label_2/): not a KITTI layout")
+
+
+def read_split(path: str | Path) -> list[str]:
+    """Frame ids of a split file (KITTI ``ImageSets/val.txt``: one id per line; blank lines and
+    ``#`` comments skipped). An id with a path separator, or a file with no id, is an input
+    error naming the file and line."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise InputError(path, "split file not found") from None
+    ids = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        frame_id = line.split("#", 1)[0].strip()
+        if not frame_id:
+            continue
+        if "/" in frame_id or "\\" in frame_id or frame_id in (".", ".."):
+            raise InputError(f"{path}:{number}", f"not a frame id: {frame_id!r}")
+        ids.append(frame_id)
+    if not ids:
+        raise InputError(path, "the split file lists no frame id")
+    return ids
 
 
 #: What :func:`load_pairs` does with a reference frame that has no prediction file.
@@ -367,7 +390,9 @@ def evaluate_pairs(
             matched.types.append((_top_type(pred_extra), (ref_extra or {}).get("type")))
     frames_detections = [FrameObjects.from_labels(pair.predictions) for pair in pairs]
     frames_references = [FrameObjects.from_labels(pair.references) for pair in pairs]
-    results: dict = {}
+    devkit = devkit_evaluation(frames_references, frames_detections)
+    strict = devkit["blocks"][0]["R40"]
+    results: dict = {"devkit": devkit}
     for d in DIFFICULTIES:
         keep = np.array(matched.in_level[d], dtype=bool)
         pick = lambda values, keep=keep: np.asarray(values, dtype=np.float64)[keep]  # noqa: E731
@@ -395,10 +420,12 @@ def evaluate_pairs(
         keypoint_values = pick(matched.keypoint_rms)
         summary["keypoint_rmse_m"] = keypoint_rmse(keypoint_values)
         summary["keypoint_n"] = int(np.count_nonzero(np.isfinite(keypoint_values)))
-        detection = evaluate_detection(frames_references, frames_detections, d)
-        summary["ap"] = detection.ap
-        summary["aos"] = detection.aos
-        summary["os"] = detection.os
+        summary["ap"] = strict["bbox"][d]
+        summary["aos"] = strict["aos"][d]
+        ap, aos = summary["ap"], summary["aos"]
+        summary["os"] = None if aos is None or ap <= 0 else 100.0 * aos / ap
+        summary["ap_bev"] = strict["bev"][d]
+        summary["ap_3d"] = strict["3d"][d]
         summary["by_distance"] = distance_bin_summary(
             pick(matched.distance),
             pick(matched.position),
@@ -430,7 +457,9 @@ def evaluate_pairs(
         "pose_types": list(pose_types),
         "position_error": "Euclidean error of label locations in the camera x-z plane",
         "heading_error": "|wrap(rotation_y_pred - rotation_y_ref)| in degrees",
-        "detection": "KITTI devkit 2D AP/AOS, class Car, IoU > 0.7, 40 recall positions",
+        "detection": "KITTI devkit AP/AOS, class Car; ap, aos, os, ap_bev, ap_3d per "
+        "difficulty: IoU > 0.7, 40 recall positions; devkit: every block of the devkit's "
+        "printout (R11 and R40, overlaps 0.7/0.7/0.7 and 0.7/0.5/0.5)",
         "sigma_disparity_px": sigma_disparity_px,
         "rig_for_depth_sigma": None if rig is None else {"fx": rig.fx, "baseline_m": rig.baseline},
         "velodyne": velodyne,
