@@ -50,18 +50,18 @@ def test_plain_text_takes_out_rest_markup():
 
 def test_top_level_help_imports_no_heavy_library():
     code = (
-        "import sys; from vehrecon_jax import cli; "
-        "import contextlib, io\n"
-        "with contextlib.redirect_stdout(io.StringIO()):\n"
-        "    cli.main(['--help']) if False else cli.build_parser(()).format_help()\n"
-        "heavy = [m for m in ('jax', 'flax', 'cv2', 'trimesh', 'scipy', 'matplotlib', 'numpy') "
-        "if m in sys.modules]\n"
-        "print(','.join(heavy))"
+        "import sys, contextlib, io; from vehrecon_jax import cli\n"
+        "out = io.StringIO()\n"
+        "with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):\n"
+        "    cli.main(['--help'])\n"
+        "assert 'reconstruct' in out.getvalue()\n"
+        "print('heavy:' + ','.join(m for m in ('jax', 'flax', 'cv2', 'trimesh', 'scipy', "
+        "'matplotlib', 'numpy') if m in sys.modules))"
     )
     result = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     )
-    assert result.stdout.strip() == ""
+    assert result.stdout.strip() == "heavy:"
 
 
 def test_verbose_flag_after_the_subcommand(capsys):
