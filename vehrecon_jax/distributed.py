@@ -29,6 +29,7 @@ from pathlib import Path
 
 from vehrecon_jax.commands.reconstruct import reconstruct_frame_task
 from vehrecon_jax.config import Config
+from vehrecon_jax.errors import InputError
 
 log = logging.getLogger("vehrecon.distributed")
 
@@ -40,10 +41,14 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
     closed after it."""
     try:
         from dask.distributed import Client, LocalCluster
-    except ImportError as exc:  # pragma: no cover - dask is a runtime dependency
-        raise RuntimeError(
-            "distributed runs need dask[distributed] (pip install 'dask[distributed]')"
-        ) from exc
+    except ImportError:
+        # dask is an optional extra: --workers/--scheduler are the only users
+        raise InputError(
+            "--workers/--scheduler",
+            "distributed runs need the optional Dask extra: "
+            "pip install 'vehrecon_jax[distributed]' "
+            "(or pip install 'dask[distributed]')",
+        ) from None
     if scheduler is not None:
         with Client(scheduler) as client:
             yield client
