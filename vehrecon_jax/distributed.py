@@ -31,7 +31,7 @@ from vehrecon_jax.commands.reconstruct import reconstruct_frame_task
 from vehrecon_jax.config import Config
 from vehrecon_jax.errors import InputError
 
-log = logging.getLogger("vehrecon.distributed")
+log = logging.getLogger(__name__)
 
 
 @contextlib.contextmanager

@@ -37,7 +37,7 @@ from vehrecon_jax.data.kitti import Frame, KittiDataset, format_label
 from vehrecon_jax.energy.total import active_terms
 from vehrecon_jax.errors import InputError
 
-log = logging.getLogger("vehrecon.reconstruct")
+log = logging.getLogger(__name__)
 
 
 def register(subparsers) -> None:
@@ -146,7 +146,8 @@ def process_frame(reconstructor, frame: Frame, config: Config, out: Path, pictur
     }
     write_frame_outputs(reconstructor, result, frame, out, timings, provenance)
     if pictures:
-        write_pictures(reconstructor, result, left, out / "pictures" / frame.id)
+        references = labels if labels is not None else _labels_for_pictures(frame)
+        write_pictures(reconstructor, result, left, out / "pictures" / frame.id, references)
     return {"vehicles": len(result.estimates), "seconds": timings["total_s"]}
 
 
@@ -193,8 +194,21 @@ def write_frame_outputs(reconstructor, result, frame: Frame, out: Path, timings,
         atomic_write_bytes(out / "mesh" / f"{frame.id}_{row}.ply", mesh.export(file_type="ply"))
 
 
-def write_pictures(reconstructor, result, left, prefix: Path) -> None:
-    """Wireframes on the left image, a bird's-eye view and a 3D view of one frame."""
+def _labels_for_pictures(frame: Frame):
+    """The frame's reference labels for its pictures, or None (no labels, or unreadable ones:
+    the pictures then show no reference, and the run does not fail for a figure)."""
+    if not frame.has_labels:
+        return None
+    try:
+        return frame.load_labels()
+    except InputError as exc:
+        log.warning("pictures of %s without reference boxes: %s", frame.id, exc)
+        return None
+
+
+def write_pictures(reconstructor, result, left, prefix: Path, reference_labels=None) -> None:
+    """Wireframes on the left image, a bird's-eye view (with the reference boxes of
+    ``reference_labels`` when the frame has labels) and a 3D view of one frame."""
     import numpy as np
 
     from vehrecon_jax import viz
@@ -210,12 +224,19 @@ def write_pictures(reconstructor, result, left, prefix: Path) -> None:
     write_image(f"{prefix}_wireframes.png", overlay)
     cloud = result.layout.cloud.points
     ground_points = result.layout.frame.to_ground(np.asarray(cloud, np.float64))
+    references = [
+        viz.label_footprint_ground(label, result.rig, result.layout.frame)
+        for label in (reference_labels or ())
+        if label.type in ("Car", "Van", "Truck")
+    ]
     viz.birds_eye(
         f"{prefix}_bev.png",
         ground_points,
         result.layout.free_space,
         [viz.vehicle_footprint(model, s) for s in states],
+        reference_footprints=references,
         extent=(-20, 20, 0, 45),
+        names=names,
     )
     vehicle_points = (
         np.concatenate([o.points[np.asarray(o.point_mask)] for o in result.observations])
@@ -226,6 +247,7 @@ def write_pictures(reconstructor, result, left, prefix: Path) -> None:
         f"{prefix}_3d.png",
         vehicle_points,
         [(e.keypoints, np.asarray(model.faces)) for e in result.estimates],
+        names=names,
     )
 
 
@@ -274,7 +296,7 @@ def _frame_results(args: argparse.Namespace, config: Config, dataset: KittiDatas
 
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers", f"must be at least 1, got {args.workers}")
-    if not logging.getLogger().isEnabledFor(logging.DEBUG):
+    if not logging.getLogger("vehrecon_jax").isEnabledFor(logging.DEBUG):
         # the in-process scheduler's connection chatter, unless -v
         logging.getLogger("distributed").setLevel(logging.WARNING)
     frames_of_worker: dict[int, list[str]] = {}

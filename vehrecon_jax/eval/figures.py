@@ -53,6 +53,7 @@ def error_figures(folder: str | Path, runs: Mapping[str, Sequence[Mapping]]) -> 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import ScalarFormatter
 
     from vehrecon_jax.viz import save_figure
 
@@ -74,7 +75,13 @@ def error_figures(folder: str | Path, runs: Mapping[str, Sequence[Mapping]]) -> 
             label=f"{name} (n={heading.size}, >90 deg: {int(np.sum(heading > 90))})",
         )
     ax.axvline(90.0, color="0.5", ls=":", lw=1)
+    # linear up to 5 cars, logarithmic above: a few flips stay visible beside hundreds of hits
     ax.set_yscale("symlog", linthresh=5)
+    top = max(
+        (int(np.histogram(h, bins)[0].max()) for _, h, _ in errors.values() if h.size), default=1
+    )
+    ax.set_yticks([t for t in (0, 1, 2, 5, 10, 20, 50, 100, 200, 500, 1000) if t <= max(top, 2)])
+    ax.yaxis.set_major_formatter(ScalarFormatter())
     ax.set_xlim(0, 180)
     ax.set_xticks(np.arange(0, 181, 30))
     ax.set_xlabel("heading error [deg]")
@@ -95,6 +102,7 @@ def error_figures(folder: str | Path, runs: Mapping[str, Sequence[Mapping]]) -> 
     for t in HEADING_THRESHOLDS_DEG:
         ax_h.axvline(t, color="0.6", ls=":", lw=1)
     ax_h.set_xscale("symlog", linthresh=10)
+    ax_h.set_xlim(0, 180)
     ax_h.set_xticks([0, 5, 10, 22.5, 45, 90, 180], ["0", "5", "10", "22.5", "45", "90", "180"])
     for ax, label in ((ax_t, "position error t [m]"), (ax_h, "heading error [deg]")):
         ax.set_ylim(0, 100)

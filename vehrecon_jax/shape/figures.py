@@ -1,6 +1,8 @@
 """Figures of a learned ASM: the paper's ASM figure (mean model and every type mode, crease edges
-red, semantic edges blue, mesh black, appearance keypoints green) and the RMSE-vs-components
-figure ("RMSE of the ASM fitting to the individual considered vehicle types")."""
+red, semantic edges blue, mesh black, appearance keypoints green), the usual principal-mode
+figure (mean -k sigma, mean, mean +k sigma along each of the first modes) and the
+RMSE-vs-components figure ("RMSE of the ASM fitting to the individual considered vehicle
+types")."""
 
 from __future__ import annotations
 
@@ -76,6 +78,63 @@ def modes_figure(path: str | Path, mean, basis, type_names, type_modes, subtitle
         _draw_model(ax, shape, title, half_extent)
     fig.suptitle(
         "ASM: mean and type modes (crease red, semantic blue, mesh black, appearance green)"
+        + (f"\n{subtitle}" if subtitle else ""),
+        fontsize=10,
+    )
+    _save(fig, Path(path))
+    plt.close(fig)
+
+
+def sigma_modes_figure(
+    path: str | Path, mean, basis, k: float = 2.0, n_modes: int = 3, subtitle: str = ""
+) -> None:
+    """``mean + c * basis[s]`` for c = -k, 0, +k (rows: the first ``n_modes`` modes; ``basis``
+    is the pre-scaled ``sigma_s e_s``, so c counts standard deviations of the learning set).
+
+    Each mode is drawn from the side and from above (the views in which length, height, width
+    and the roof line change), in one box for all panels so that sizes compare; the
+    outline of the mean is repeated in grey under every panel.
+    """
+    plt = _pyplot()
+    mean = np.asarray(mean, dtype=np.float64)
+    basis = np.asarray(basis, dtype=np.float64)
+    n_modes = min(n_modes, len(basis))
+    factors = (-k, 0.0, k)
+    shapes = [[mean + c * basis[s] for c in factors] for s in range(n_modes)]
+    every = np.concatenate([np.stack(row) for row in shapes]).reshape(-1, 3)
+    low, high = every.min(axis=0) - 0.1, every.max(axis=0) + 0.1
+    views = (((0, 2), "side: length x, height z"), ((0, 1), "top: length x, width y"))
+    fig, axes = plt.subplots(
+        n_modes,
+        2 * len(factors),
+        figsize=(2.4 * 2 * len(factors), 1.45 * n_modes + 0.9),
+        squeeze=False,
+        layout="constrained",
+    )
+
+    def outline(ax, points, i, j, **style):
+        for (a, b), semantic in zip(topo.EDGES, topo.EDGE_SEMANTIC, strict=True):
+            colour = style.get("color") or ("tab:blue" if semantic else "tab:red")
+            ax.plot(points[[a, b], i], points[[a, b], j], color=colour, lw=style.get("lw", 1.1))
+
+    for s in range(n_modes):
+        for v, ((i, j), label) in enumerate(views):
+            for f, c in enumerate(factors):
+                ax = axes[s, v * len(factors) + f]
+                outline(ax, mean, i, j, color="0.8", lw=2.2)
+                outline(ax, shapes[s][f], i, j)
+                ax.set_xlim(low[i], high[i])
+                ax.set_ylim(low[j], high[j])
+                ax.set_aspect("equal")
+                ax.set_xticks([])
+                ax.set_yticks([])
+                ax.set_title(
+                    f"mode {s + 1}: {c:+.0f} sigma" + (f"\n{label}" if s == 0 else ""),
+                    fontsize=8,
+                )
+    fig.suptitle(
+        f"ASM principal modes: mean -{k:g} sigma, mean, mean +{k:g} sigma "
+        "(crease edges red, semantic edges blue, mean outline grey)"
         + (f"\n{subtitle}" if subtitle else ""),
         fontsize=10,
     )

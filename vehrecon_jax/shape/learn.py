@@ -134,3 +134,11 @@ def write_figures(result: LearnResult, folder: Path, stem: str) -> None:
     figures.rmse_figure(
         folder / f"{stem}_rmse.png", fit.type_names, asm.type_fit_rmse(fit, 10), subtitle
     )
+    figures.sigma_modes_figure(
+        folder / f"{stem}_sigma_modes.png",
+        fit.mean,
+        fit.basis(n),
+        k=2.0,
+        n_modes=n,
+        subtitle=subtitle,
+    )
