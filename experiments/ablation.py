@@ -65,6 +65,7 @@ from vehrecon_jax.eval.difficulty import DIFFICULTIES
 from vehrecon_jax.eval.kitti_results import evaluate_folder, resolve_label_root
 from vehrecon_jax.eval.pose import DISTANCE_BINS_M
 from vehrecon_jax.eval.tables import POSE_COLUMNS, distance_table
+from vehrecon_jax.figure_text import without_machine_paths
 from vehrecon_jax.pipeline import energy_config_for
 
 CONFIGS = Path(__file__).resolve().parent / "configs"
@@ -413,7 +414,8 @@ def type_score_figure(path: Path, scores_by_difficulty: dict, uniform: bool, com
 
 
 def _caption(fig, command: str) -> None:
-    fig.text(0.01, 0.005, f"made by: {command}", fontsize=5, family="monospace", wrap=True)
+    caption = f"made by: {without_machine_paths(command)}"
+    fig.text(0.01, 0.005, caption, fontsize=5, family="monospace", wrap=True)
 
 
 def _save(fig, path: Path) -> None:

@@ -39,6 +39,7 @@ import numpy as np
 from vehrecon_jax.commands import SUMMARIES, output_file
 from vehrecon_jax.config import VARIANTS
 from vehrecon_jax.errors import InputError
+from vehrecon_jax.figure_text import without_machine_paths
 from vehrecon_jax.inference.wrong_states import MIN_HEADING_DEG, MIN_POSITION_M
 
 log = logging.getLogger(__name__)
@@ -570,7 +571,7 @@ def weights_figure(path: Path, names, report: dict, command: str) -> None:
     ax_gap.set_ylabel("weight x median |E_k(wrong) - E_k(truth)|")
     ax_gap.set_title("how much each term decides", fontsize=9)
     ax_gap.legend(fontsize=8)
-    fig.text(0.01, 0.005, command[:160], fontsize=5, color="0.4")
+    fig.text(0.01, 0.005, without_machine_paths(command)[:160], fontsize=5, color="0.4")
     fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=130)
