@@ -67,6 +67,7 @@ from vehrecon_jax.eval.pose import DISTANCE_BINS_M
 from vehrecon_jax.eval.tables import POSE_COLUMNS, distance_table
 from vehrecon_jax.figure_text import without_machine_paths
 from vehrecon_jax.pipeline import energy_config_for
+from vehrecon_jax.runs import EXIT_FRAMES_FAILED
 
 CONFIGS = Path(__file__).resolve().parent / "configs"
 
@@ -496,7 +497,13 @@ def main(argv=None) -> int:
         started = time.perf_counter()
         status = cli.main(argv_reconstruct)
         seconds = time.perf_counter() - started
-        if status != 0:
+        if status == EXIT_FRAMES_FAILED:
+            print(
+                f"variant {variant}: some frames failed ({run_dir / 'failures.json'}); "
+                "evaluated without them",
+                file=sys.stderr,
+            )
+        elif status != 0:
             print(f"reconstruct failed for variant {variant} (exit {status})", file=sys.stderr)
             return status
         results = evaluate_folder(

@@ -10,6 +10,7 @@ import pytest
 from tests.test_demo import demo_root  # noqa: F401  (session fixture)
 from vehrecon_jax import cli
 from vehrecon_jax.data.kitti import read_labels
+from vehrecon_jax.runs import EXIT_FRAMES_FAILED
 
 SMALL = "[smc]\nn_particles = 30\nn_iterations = 3\nn_seeds = 3\n"
 
@@ -51,7 +52,7 @@ def _run(root, config, out, *extra):
 def test_corrupt_frame_reported_others_written(root_with_corrupt_frame, tmp_path, capsys):
     root, config = root_with_corrupt_frame
     out = tmp_path / "out"
-    assert _run(root, config, out) == 0
+    assert _run(root, config, out) == EXIT_FRAMES_FAILED  # some frames failed: status 3
     printed = capsys.readouterr().out
     assert "2 frames reconstructed" in printed and "1 failed" in printed and "000002" in printed
     failures = json.loads((out / "failures.json").read_text())

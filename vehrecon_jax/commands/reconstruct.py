@@ -1,11 +1,19 @@
 """``vehrecon reconstruct``: the method over the frames of a KITTI-layout root.
 
-Writes, per frame, ``OUT/label_2/<id>.txt`` (KITTI label_2 rows with score) and
-``OUT/json/<id>.json`` (full state, type distribution, energy per term, timings), each atomically;
-``--resume`` skips frames whose two files exist. A frame that fails (unreadable image, bad calib,
-...) is logged with its file and the problem, recorded in ``OUT/failures.json``, and the run goes
-on. Each frame's PRNG key is derived from the seed and the frame id, so results do not depend on
-which frames run, in which order, on which worker, or whether the run was resumed.
+Writes, per frame, ``OUT/label_2/<id>.txt`` (KITTI label_2 rows with score),
+``OUT/json/<id>.json`` (full state, type distribution, energy per term, timings, seed and
+settings fingerprint), ``OUT/vehicles/<id>.json``, ``OUT/mesh/<id>_<row>.ply`` (and pictures with
+``--pictures``), each atomically, and last ``OUT/manifest/<id>.json`` listing them with their
+hashes (:mod:`vehrecon_jax.runs.manifest`): a frame is done only when its manifest checks out, so
+``--resume`` after a kill at any moment redoes exactly the unfinished frames. ``OUT/run.json``
+holds the run's settings fingerprint (:mod:`vehrecon_jax.runs.fingerprint`: config, seed, shape
+model, CNN weights, code version); ``--resume`` with other settings refuses
+(``--allow-settings-change`` overrides: frames of the old settings are then redone). A frame that
+fails (unreadable image, bad calib, ...) is logged with its file and the problem, its outputs are
+removed, it is recorded in ``OUT/failures.json``, and the run goes on; the exit status is then 3
+(0: every frame done, 2: usage or input error). Each frame's PRNG key is derived from the seed
+and the frame id, so results do not depend on which frames run, in which order, on which worker,
+or whether the run was resumed.
 
 ``--workers N`` spreads the frames over a local Dask cluster of N worker processes and
 ``--scheduler ADDRESS`` over an existing Dask cluster (:mod:`vehrecon_jax.distributed`); the
@@ -17,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import sys
 import time
 import zlib
 from pathlib import Path
@@ -45,7 +54,10 @@ def register(subparsers) -> None:
         "reconstruct",
         help=SUMMARIES["reconstruct"],
         description="Fit the shape model to every detected vehicle of each frame and write KITTI "
-        "label_2 files and JSON states. Frame ids are the stems of image_2/*.png.",
+        "label_2 files and JSON states. Frame ids are the stems of image_2/*.png. A frame is "
+        "done when OUT/manifest/<id>.json (written last) lists its files; --resume redoes the "
+        "others. Exit status: 0 every frame done, 3 some frames failed (OUT/failures.json), "
+        "2 usage or input error.",
     )
     parser.add_argument("--root", type=Path, required=True, help="KITTI root (DIR or DIR/training)")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
@@ -68,7 +80,18 @@ def register(subparsers) -> None:
         "output of `vehrecon learn-weights`) over the config's",
     )
     parser.add_argument("--seed", type=int, help="PRNG seed (overrides the config's)")
-    parser.add_argument("--resume", action="store_true", help="skip frames already written")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="skip frames whose manifest checks out (same settings, every file present and "
+        "unchanged); refuses when OUT was made with other settings",
+    )
+    parser.add_argument(
+        "--allow-settings-change",
+        action="store_true",
+        help="with --resume, go on although OUT was made with other settings (the frames made "
+        "with them are redone)",
+    )
     parser.add_argument("--pictures", action="store_true", help="also write overlays (PNG)")
     where = parser.add_mutually_exclusive_group()
     where.add_argument(
@@ -113,6 +136,13 @@ def resolve_config(args: argparse.Namespace) -> Config:
     return load_config(args.config, overrides)
 
 
+def frame_fingerprint(config: Config) -> str:
+    """The settings fingerprint id recorded in every output of a run of ``config``."""
+    from vehrecon_jax.runs.fingerprint import fingerprint_id, run_fingerprint
+
+    return fingerprint_id(run_fingerprint(config))
+
+
 def frame_outputs(out: Path, frame_id: str) -> tuple[Path, Path]:
     return out / "label_2" / f"{frame_id}.txt", out / "json" / f"{frame_id}.json"
 
@@ -143,16 +173,23 @@ def process_frame(reconstructor, frame: Frame, config: Config, out: Path, pictur
         "shape_model": config.shape.asm_path or "default (package asset)",
         "cnn_weights": config.cnn.weights_path or None,
         "detector": config.detect.source,
+        "seed": config.seed,
+        "fingerprint": frame_fingerprint(config),
     }
-    write_frame_outputs(reconstructor, result, frame, out, timings, provenance)
+    files = write_frame_outputs(reconstructor, result, frame, out, timings, provenance)
     if pictures:
         references = labels if labels is not None else _labels_for_pictures(frame)
-        write_pictures(reconstructor, result, left, out / "pictures" / frame.id, references)
-    return {"vehicles": len(result.estimates), "seconds": timings["total_s"]}
+        files += write_pictures(
+            reconstructor, result, left, out / "pictures" / frame.id, references
+        )
+    return {"vehicles": len(result.estimates), "seconds": timings["total_s"], "files": files}
 
 
-def write_frame_outputs(reconstructor, result, frame: Frame, out: Path, timings, provenance):
-    """label_2, json, vehicles (type distribution + keypoints in V) and meshes of one frame.
+def write_frame_outputs(
+    reconstructor, result, frame: Frame, out: Path, timings, provenance
+) -> list[Path]:
+    """label_2, json, vehicles (type distribution + keypoints in V) and meshes of one frame;
+    returns the paths written.
 
     ``OUT/vehicles/<id>.json`` and ``OUT/mesh/<id>_<row>.ply`` (the fitted mesh in V) are what
     ``vehrecon evaluate`` reads for the type, keypoint and Velodyne-to-surface metrics.
@@ -187,11 +224,15 @@ def write_frame_outputs(reconstructor, result, frame: Frame, out: Path, timings,
         }
         for row, e in enumerate(result.estimates)
     ]
-    atomic_write_text(out / "vehicles" / f"{frame.id}.json", json.dumps(extras) + "\n")
+    vehicles_path = out / "vehicles" / f"{frame.id}.json"
+    atomic_write_text(vehicles_path, json.dumps(extras) + "\n")
+    written = [label_path, json_path, vehicles_path]
     faces = np.asarray(reconstructor.model.faces)
     for row, estimate in enumerate(result.estimates):
         mesh = trimesh.Trimesh(estimate.keypoints_v, faces, process=False)
-        atomic_write_bytes(out / "mesh" / f"{frame.id}_{row}.ply", mesh.export(file_type="ply"))
+        written.append(out / "mesh" / f"{frame.id}_{row}.ply")
+        atomic_write_bytes(written[-1], mesh.export(file_type="ply"))
+    return written
 
 
 def _labels_for_pictures(frame: Frame):
@@ -206,9 +247,10 @@ def _labels_for_pictures(frame: Frame):
         return None
 
 
-def write_pictures(reconstructor, result, left, prefix: Path, reference_labels=None) -> None:
+def write_pictures(reconstructor, result, left, prefix: Path, reference_labels=None) -> list[Path]:
     """Wireframes on the left image, a bird's-eye view (with the reference boxes of
-    ``reference_labels`` when the frame has labels) and a 3D view of one frame."""
+    ``reference_labels`` when the frame has labels) and a 3D view of one frame; returns the
+    paths written."""
     import numpy as np
 
     from vehrecon_jax import viz
@@ -249,6 +291,7 @@ def write_pictures(reconstructor, result, left, prefix: Path, reference_labels=N
         [(e.keypoints, np.asarray(model.faces)) for e in result.estimates],
         names=names,
     )
+    return [Path(f"{prefix}_{name}.png") for name in ("wireframes", "bev", "3d")]
 
 
 def reconstruct_frame_task(
@@ -265,14 +308,19 @@ def reconstruct_frame_task(
     import os
 
     from vehrecon_jax import pipeline
+    from vehrecon_jax.runs.manifest import remove_frame_outputs, write_manifest
 
     reconstructor = pipeline.reconstructor_for(config)
+    out = Path(out)
+    remove_frame_outputs(out, frame_id)  # nothing of an earlier attempt may stand
     try:
         frame = KittiDataset(root).frame(frame_id)
-        summary = process_frame(reconstructor, frame, config, Path(out), pictures)
+        summary = process_frame(reconstructor, frame, config, out, pictures)
     except FRAME_FAILURES as exc:
         log.error("frame %s failed: %s", frame_id, exc)
+        remove_frame_outputs(out, frame_id)
         return {"frame": frame_id, "ok": False, "problem": str(exc)}
+    write_manifest(out, frame_id, summary.pop("files"), frame_fingerprint(config))
     return {
         "frame": frame_id,
         "ok": True,
@@ -320,41 +368,102 @@ def _frame_results(args: argparse.Namespace, config: Config, dataset: KittiDatas
 
 
 def run(args: argparse.Namespace) -> int:
+    from vehrecon_jax.runs import EXIT_FRAMES_FAILED, EXIT_OK
+    from vehrecon_jax.runs.manifest import check_frame_id, frame_done
+
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers", f"must be at least 1, got {args.workers}")
+    if args.allow_settings_change and not args.resume:
+        raise InputError("--allow-settings-change", "only applies with --resume")
     config = resolve_config(args)
     dataset = KittiDataset(args.root)
-    ids = args.frames.split(",") if args.frames else dataset.frame_ids()
+    ids = [i.strip() for i in args.frames.split(",") if i.strip()] if args.frames else None
+    for frame_id in ids or ():
+        try:
+            check_frame_id(frame_id)
+        except ValueError as exc:
+            raise InputError("--frames", str(exc)) from None
+    ids = ids or dataset.frame_ids()
     if not ids:
         raise InputError(dataset.root, "no frames (image_2/*.png) to reconstruct")
     out: Path = args.out
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "--out names an existing file; it must be a folder")
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "config.toml", dumps_toml(config))
-    todo = [i for i in ids if not (args.resume and all(p.is_file() for p in frame_outputs(out, i)))]
+    fingerprint = _record_settings(out, config, args)
+    todo = [i for i in ids if not (args.resume and frame_done(out, i, fingerprint)[0])]
     if len(todo) < len(ids):
         log.info("resuming: %d of %d frames already done", len(ids) - len(todo), len(ids))
+    failures_path = out / "failures.json"
+    recorded = {}
+    if failures_path.is_file():
+        try:
+            recorded = json.loads(failures_path.read_text())
+        except ValueError:
+            recorded = {}
+    # failures.json is the truth for the folder: a frame done (now or before) has no entry
+    recorded = {k: v for k, v in recorded.items() if k not in ids or k in todo}
     failures, done, vehicles, seconds = {}, 0, 0, 0.0
     results = _frame_results(args, config, dataset, todo)
     for result in tqdm(results, total=len(todo), desc="frames", unit="frame", disable=None):
         if not result["ok"]:
             failures[result["frame"]] = result["problem"]
-            continue
-        done += 1
-        vehicles += result["vehicles"]
-        seconds += result["seconds"]
+            recorded[result["frame"]] = result["problem"]
+        else:
+            done += 1
+            vehicles += result["vehicles"]
+            seconds += result["seconds"]
+            recorded.pop(result["frame"], None)
+        atomic_write_text(failures_path, json.dumps(recorded, indent=2, sort_keys=True) + "\n")
+    if not todo:
+        atomic_write_text(failures_path, json.dumps(recorded, indent=2, sort_keys=True) + "\n")
     failures = {frame_id: failures[frame_id] for frame_id in todo if frame_id in failures}
-    previous = {}
-    failures_path = out / "failures.json"
-    if args.resume and failures_path.is_file():
-        previous = {k: v for k, v in json.loads(failures_path.read_text()).items() if k in todo}
-    previous.update(failures)
-    for frame_id in set(todo) - set(failures):
-        previous.pop(frame_id, None)
-    atomic_write_text(failures_path, json.dumps(previous, indent=2) + "\n")
     print(
         f"{done} frames reconstructed ({vehicles} vehicles, {seconds:.1f} s), "
         f"{len(ids) - len(todo)} skipped as done, {len(failures)} failed -> {out}"
     )
     for frame_id, problem in failures.items():
         print(f"  failed {frame_id}: {problem}")
-    return 1 if failures and not done else 0
+    if failures:
+        print(
+            f"exit status {EXIT_FRAMES_FAILED}: {len(failures)} of {len(ids)} frames failed "
+            f"(listed in {failures_path})",
+            file=sys.stderr,
+        )
+        return EXIT_FRAMES_FAILED
+    return EXIT_OK
+
+
+def _record_settings(out: Path, config: Config, args: argparse.Namespace) -> str:
+    """Write OUT/config.toml and OUT/run.json (the settings fingerprint); with --resume, refuse
+    a folder made with other settings unless --allow-settings-change. Returns the id."""
+    from vehrecon_jax.runs.fingerprint import differences, fingerprint_id, run_fingerprint
+
+    components = run_fingerprint(config)
+    fingerprint = fingerprint_id(components)
+    for name in ("config.toml", "run.json", "failures.json"):
+        for stray in out.glob(f".{name}.*.tmp"):  # left by a killed run's atomic writes
+            stray.unlink(missing_ok=True)
+    run_path = out / "run.json"
+    if run_path.is_file():
+        try:
+            previous = json.loads(run_path.read_text())
+        except ValueError:
+            previous = {}
+        if previous.get("fingerprint") not in (None, fingerprint):
+            changed = differences(previous.get("components", {}), components)
+            detail = "; ".join(changed) or "fingerprint differs"
+            if args.resume and not args.allow_settings_change:
+                raise InputError(
+                    out,
+                    f"made with other settings ({detail}); resume with the same settings, "
+                    "write to another --out, or add --allow-settings-change to redo its frames",
+                )
+            log.warning("%s was made with other settings (%s): its frames are redone", out, detail)
+    header = f"# vehrecon run settings; fingerprint {fingerprint} (run.json lists what it covers)\n"
+    atomic_write_text(out / "config.toml", header + dumps_toml(config))
+    atomic_write_text(
+        run_path,
+        json.dumps({"fingerprint": fingerprint, "components": components}, indent=2) + "\n",
+    )
+    return fingerprint

@@ -1,0 +1,121 @@
+"""A frame is done when its manifest says so: ``OUT/manifest/<id>.json``, written last and
+atomically, lists every file the frame wrote with its SHA-256 and the run's fingerprint.
+
+``--resume`` skips a frame only when its manifest exists, carries the run's fingerprint and every
+listed file is there with the listed hash. Before a frame is (re)done, :func:`remove_frame_outputs`
+deletes whatever an earlier attempt left: the manifest first (so that a kill during the clean-up
+leaves the frame "not done"), then the files it lists, then any file of the frame's naming
+pattern (a mesh of a vehicle that the new attempt no longer has, outputs of a run killed before
+its manifest). A frame that fails therefore leaves nothing stale behind.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Iterable
+from pathlib import Path
+
+from vehrecon_jax.data.atomic import atomic_write_text
+from vehrecon_jax.runs.fingerprint import sha256_file
+
+MANIFEST_FOLDER = "manifest"
+
+#: A frame id names files: letters, digits, '_', '-' and '.', not starting with '.'.
+FRAME_ID = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9_.-]*$")
+
+
+def check_frame_id(frame_id: str) -> str:
+    """``frame_id`` if it is safe to join into output paths, else ValueError."""
+    if not FRAME_ID.match(frame_id) or ".." in frame_id:
+        raise ValueError(
+            f"frame id {frame_id!r}: only letters, digits, '_', '-' and '.' (no path separators, "
+            "no leading '.')"
+        )
+    return frame_id
+
+
+def manifest_path(out: Path, frame_id: str) -> Path:
+    return Path(out) / MANIFEST_FOLDER / f"{check_frame_id(frame_id)}.json"
+
+
+def frame_files(out: Path, frame_id: str) -> list[Path]:
+    """Every existing output file of a frame, by the outputs' naming pattern."""
+    out = Path(out)
+    fixed = [
+        out / "label_2" / f"{frame_id}.txt",
+        out / "json" / f"{frame_id}.json",
+        out / "vehicles" / f"{frame_id}.json",
+    ]
+    found = [p for p in fixed if p.is_file()]
+    mesh = re.compile(rf"^{re.escape(frame_id)}_\d+\.ply$")
+    if (out / "mesh").is_dir():
+        found += sorted(p for p in (out / "mesh").iterdir() if mesh.match(p.name))
+    pictures = re.compile(rf"^{re.escape(frame_id)}_(wireframes|bev|3d)\.png$")
+    if (out / "pictures").is_dir():
+        found += sorted(p for p in (out / "pictures").iterdir() if pictures.match(p.name))
+    return found
+
+
+def write_manifest(out: Path, frame_id: str, files: Iterable[Path], fingerprint: str) -> Path:
+    """Write the frame's manifest (atomic), listing ``files`` (relative to ``out``) and hashes."""
+    out = Path(out)
+    listed = {
+        Path(f).resolve().relative_to(out.resolve()).as_posix(): sha256_file(f)
+        for f in sorted(set(map(Path, files)))
+    }
+    document = {"frame": frame_id, "fingerprint": fingerprint, "files": listed}
+    path = manifest_path(out, frame_id)
+    atomic_write_text(path, json.dumps(document, indent=1, sort_keys=True) + "\n")
+    return path
+
+
+def frame_done(out: Path, frame_id: str, fingerprint: str) -> tuple[bool, str]:
+    """Whether the frame is done for a run of ``fingerprint``, and why not."""
+    path = manifest_path(out, frame_id)
+    if not path.is_file():
+        return False, "no manifest"
+    try:
+        document = json.loads(path.read_text())
+        files = document["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return False, "unreadable manifest"
+    if document.get("fingerprint") != fingerprint:
+        return False, "made with other settings"
+    for relative, digest in files.items():
+        target = Path(out) / relative
+        if not target.is_file():
+            return False, f"{relative} missing"
+        if sha256_file(target) != digest:
+            return False, f"{relative} changed"
+    return True, ""
+
+
+def remove_frame_outputs(out: Path, frame_id: str) -> None:
+    """Delete a frame's manifest and outputs (module docstring)."""
+    out = Path(out)
+    path = manifest_path(out, frame_id)
+    listed: list[Path] = []
+    if path.is_file():
+        try:
+            listed = [out / r for r in json.loads(path.read_text()).get("files", {})]
+        except (OSError, ValueError, AttributeError):
+            listed = []
+        path.unlink()
+    inside = out.resolve()
+    for target in listed + frame_files(out, frame_id) + _temporaries(out, frame_id):
+        # a manifest names files under OUT only; anything else in it is not ours to delete
+        if target.resolve().is_relative_to(inside):
+            target.unlink(missing_ok=True)
+
+
+def _temporaries(out: Path, frame_id: str) -> list[Path]:
+    """Temporary files of the frame's atomic writes that a killed process left behind."""
+    pattern = re.compile(
+        rf"^\.{re.escape(frame_id)}(\.txt|\.json|_\d+\.ply|_(wireframes|bev|3d)\.png)\.\w+\.tmp$"
+    )
+    found = []
+    for folder in ("label_2", "json", "vehicles", "mesh", "pictures", MANIFEST_FOLDER):
+        if (out / folder).is_dir():
+            found += [p for p in (out / folder).iterdir() if pattern.match(p.name)]
+    return found
