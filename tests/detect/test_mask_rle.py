@@ -57,3 +57,20 @@ def test_bad_rle_is_named():
         string_to_counts("a")  # 'a' - 48 = 49 has the continuation bit
     with pytest.raises(InputError, match="'size'"):
         decode_mask([1, 2])
+
+
+# pycocotools' own Cython code trips numpy 2's copy-keyword deprecation; not ours to fix
+@pytest.mark.filterwarnings("ignore:__array__ implementation doesn't accept a copy keyword")
+@given(hnp.arrays(bool, hnp.array_shapes(min_dims=2, max_dims=2, min_side=1, max_side=60)))
+def test_against_the_coco_api_itself(mask):
+    """pycocotools (the COCO API's C codec, a dev extra) encodes the same string and decodes
+    ours to the same pixels."""
+    from pycocotools import mask as coco_mask
+
+    theirs = coco_mask.encode(np.asfortranarray(mask.astype(np.uint8)))
+    ours = encode_mask(mask)
+    assert ours["counts"] == theirs["counts"].decode("ascii")
+    assert ours["size"] == [int(v) for v in theirs["size"]]
+    decoded = coco_mask.decode({"size": ours["size"], "counts": ours["counts"].encode("ascii")})
+    np.testing.assert_array_equal(decoded.astype(bool), mask)
+    np.testing.assert_array_equal(decode_mask(ours), mask)

@@ -110,3 +110,42 @@ def test_overlap_gradients_are_finite_at_touching_and_aligned_configurations():
         value, grad = value_and_grad(vertices)
         assert np.isfinite(float(value))
         assert np.all(np.isfinite(np.asarray(grad)))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.floats(-3.0, 3.0),
+    st.floats(-3.0, 3.0),
+    st.floats(-np.pi, np.pi),
+    st.floats(0.3, 4.5),
+    st.floats(0.3, 2.2),
+)
+def test_grid_overlaps_against_shapely(cx, cy, angle, length, width):
+    """Every cell's overlap with a rotated rectangle (the free-space term's box) against
+    shapely's polygon intersection (an independent library, a dev extra), in float64."""
+    import shapely
+
+    c, s = np.cos(angle), np.sin(angle)
+    local = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * [length / 2, width / 2]
+    box = local @ np.array([[c, s], [-s, c]]) + [cx, cy]
+    origin, cell, shape = np.array([-4.0, -4.0]), 0.5, (16, 16)
+    with jax.enable_x64(True):
+        ours = np.asarray(grid_overlaps(jnp.asarray(box), jnp.asarray(origin), cell, shape))
+    polygon = shapely.Polygon(box)
+    expected = np.array(
+        [
+            [
+                polygon.intersection(
+                    shapely.box(
+                        origin[0] + i * cell,
+                        origin[1] + j * cell,
+                        origin[0] + (i + 1) * cell,
+                        origin[1] + (j + 1) * cell,
+                    )
+                ).area
+                for j in range(shape[1])
+            ]
+            for i in range(shape[0])
+        ]
+    )
+    np.testing.assert_allclose(ours, expected, atol=1e-9)
