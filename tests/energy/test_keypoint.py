@@ -139,3 +139,22 @@ def test_padding_leaves_the_keypoint_energy_unchanged():
             assert float(energy(s, padded, MODEL, CFG)) == pytest.approx(
                 float(energy(s, obs, MODEL, CFG)), abs=1e-4
             )
+
+
+@pytest.mark.parametrize(("heading", "seen", "hidden"), [(np.pi / 2, 8, 9), (-np.pi / 2, 9, 8)])
+def test_a_self_occluded_keypoint_is_not_read(heading, seen, hidden):
+    """Self-occlusion worked out by hand: the box model's keypoint 8 is a wheel centre on its left
+    side (y_V = +0.9), keypoint 9 one on its right side (y_V = -0.9). A car 12 m straight ahead
+    with heading +pi/2 turns its left side (y_V -> -x_G) to the camera: wheel 8 is seen, wheel
+    9 hidden behind the body; heading -pi/2 the other way round. A blob on the hidden wheel's
+    channel must leave E_K at 0; the same blob on the seen wheel's channel lowers it."""
+    obs, state = make_scene(MODEL, seed=2, translation=(12.0, 0.0), heading=heading)
+    state = state._replace(shape=jnp.zeros_like(state.shape))
+    blobs = blobs_at_projections(obs, state, MODEL)
+    for channel, expect_zero in ((hidden, True), (seen, False)):
+        maps = jnp.zeros_like(blobs).at[:, channel].set(blobs[:, channel])
+        value = float(energy(state, dataclasses.replace(obs, keypoint_heatmaps=maps), MODEL, CFG))
+        if expect_zero:
+            assert value == 0.0
+        else:
+            assert value < 0.1 * np.log(1 - 0.9)

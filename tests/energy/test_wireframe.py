@@ -174,3 +174,20 @@ def test_gradient_of_the_nearest_edge_measure_against_central_differences_of_the
         2 * h
     )
     assert np.sum(grad * direction) == pytest.approx(numeric, rel=1e-5)
+
+
+@pytest.mark.parametrize(("heading", "seen", "hidden"), [(np.pi / 2, 2, 3), (-np.pi / 2, 3, 2)])
+def test_a_self_occluded_side_draws_nothing(heading, seen, hidden):
+    """Self-occlusion worked out by hand: wireframe side 2 holds the box's left-side edges
+    (y_V = +0.9), side 3 its right-side edges. A car 12 m straight ahead with heading +pi/2 shows
+    its left side to the camera (y_V -> -x_G) and hides the right one; -pi/2 the other way round.
+    The hidden side's blurred wireframe image is empty and a heatmap on it leaves E_W at 0; the
+    same heatmap on the seen side lowers E_W."""
+    obs, state = make_scene(MODEL, seed=2, translation=(12.0, 0.0), heading=heading)
+    state = state._replace(shape=jnp.zeros_like(state.shape))
+    drawn = np.asarray(images(state, obs, MODEL, CFG))  # (2, 4, S, S)
+    assert drawn[:, hidden].max() == 0.0 and drawn[:, seen].max() > 0.5
+    for side, expect_zero in ((hidden, True), (seen, False)):
+        maps = jnp.zeros((2, 4) + drawn.shape[-2:]).at[:, side].set(1.0)
+        value = float(energy(state, dataclasses.replace(obs, wireframe_heatmaps=maps), MODEL, CFG))
+        assert (value == 0.0) if expect_zero else (value < -0.05)
