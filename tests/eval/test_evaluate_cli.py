@@ -490,3 +490,10 @@ def test_cumulative_share_by_hand():
 
     share = cumulative_share(np.array([0.1, 0.3, 0.3, 0.9]), np.array([0.0, 0.1, 0.3, 1.0]))
     np.testing.assert_allclose(share, [0.0, 25.0, 75.0, 100.0])
+
+
+def test_frame_ids_with_path_separators_are_refused(tmp_path, capsys):
+    gt_root, pred_dir = write_dataset(tmp_path)
+    code = main(["evaluate", "--pred", str(pred_dir), "--gt", str(gt_root), "--frames", "../x"])
+    assert code == 2
+    assert "--frames: frame id '../x'" in capsys.readouterr().err

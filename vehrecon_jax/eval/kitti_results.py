@@ -63,6 +63,7 @@ from vehrecon_jax.eval.shape import (
 )
 from vehrecon_jax.eval.vehicle_type import reference_rank
 from vehrecon_jax.geometry.camera import SIGMA_DISPARITY_PX
+from vehrecon_jax.runs.manifest import check_frame_id
 
 #: Vehicle types that take part in the pose matching (case-insensitive).
 MATCH_TYPES = ("car", "van", "truck")
@@ -131,8 +132,10 @@ def read_split(path: str | Path) -> list[str]:
         frame_id = line.split("#", 1)[0].strip()
         if not frame_id:
             continue
-        if "/" in frame_id or "\\" in frame_id or frame_id in (".", ".."):
-            raise InputError(f"{path}:{number}", f"not a frame id: {frame_id!r}")
+        try:
+            check_frame_id(frame_id)
+        except ValueError as exc:
+            raise InputError(f"{path}:{number}", f"not a frame id: {exc}") from None
         ids.append(frame_id)
     if not ids:
         raise InputError(path, "the split file lists no frame id")
