@@ -240,3 +240,18 @@ def test_bad_output_or_ids_are_one_line_errors(scene, tmp_path, capsys, case, ex
     err = capsys.readouterr().err
     assert expected in err and "Traceback" not in err and err.startswith("error: ")
     assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_a_folder_that_refuses_writes_is_one_line(scene, tmp_path, capsys, monkeypatch):
+    """The read-only --out case also where the tests run as root (who may write anywhere): the
+    atomic writer's temporary file cannot be created."""
+    root, config = scene
+
+    def refuse(*args, dir=None, **kwargs):
+        raise PermissionError(13, "Permission denied", str(dir))
+
+    monkeypatch.setattr(atomic.tempfile, "mkstemp", refuse)
+    assert _run(root, config, tmp_path / "out") == EXIT_INPUT_ERROR
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "Permission denied" in err and err.count("\n") == 1
+    assert "Traceback" not in err
