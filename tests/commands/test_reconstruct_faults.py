@@ -15,6 +15,7 @@ from tests.test_demo import demo_root  # noqa: F401  (session fixture)
 from vehrecon_jax import cli
 from vehrecon_jax.data import atomic
 from vehrecon_jax.runs import EXIT_FRAMES_FAILED, EXIT_INPUT_ERROR, EXIT_OK
+from vehrecon_jax.runs.compare import run_tree
 from vehrecon_jax.runs.manifest import frame_done, manifest_path
 
 SMALL = "[smc]\nn_particles = 20\nn_iterations = 2\nn_seeds = 2\n"
@@ -46,25 +47,6 @@ def _run(root, config, out, *extra):
             *extra,
         ]
     )
-
-
-def _tree(out):
-    """Every file under ``out`` with its bytes, the JSON timings taken out (they are wall
-    times) and the manifests' hashes of those JSON files with them."""
-    files = {}
-    for path in sorted(p for p in out.rglob("*") if p.is_file()):
-        relative = path.relative_to(out).as_posix()
-        data = path.read_bytes()
-        if relative.startswith("json/"):
-            document = json.loads(data)
-            document.pop("timings")
-            data = json.dumps(document, sort_keys=True).encode()
-        elif relative.startswith("manifest/"):
-            document = json.loads(data)
-            document["files"] = {k: v for k, v in document["files"].items() if "json/" not in k[:5]}
-            data = json.dumps(document, sort_keys=True).encode()
-        files[relative] = data
-    return files
 
 
 class Killed(BaseException):
@@ -112,7 +94,7 @@ def test_kill_at_every_write_point_then_resume_is_the_uninterrupted_run(
     assert _run(root, config, whole, "--frames", "000001") == EXIT_OK
     n_writes = counter["n"]
     monkeypatch.undo()
-    reference = _tree(whole)
+    reference = run_tree(whole)
     assert any(k.startswith("mesh/") for k in reference) and "manifest/000001.json" in reference
     assert n_writes >= 7  # config, run.json, label, json, vehicles, >= 2 meshes, manifest, ...
     for index in range(n_writes):
@@ -127,7 +109,7 @@ def test_kill_at_every_write_point_then_resume_is_the_uninterrupted_run(
         done, _ = frame_done(out, "000001", fingerprint)
         assert done == (index == n_writes - 1), index
         assert _run(root, config, out, "--frames", "000001", "--resume") == EXIT_OK
-        assert _tree(out) == reference, f"kill at write {index}"
+        assert run_tree(out) == reference, f"kill at write {index}"
 
 
 def test_kill_after_json_before_vehicles_redoes_the_frame(scene, tmp_path, monkeypatch):

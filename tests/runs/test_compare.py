@@ -24,3 +24,16 @@ def test_timings_do_not_count_results_do(tmp_path):
     assert f"only in {tmp_path / 'c'}: extra.txt" in tree_differences(
         tmp_path / "a", tmp_path / "c"
     )
+
+
+def test_manifests_compare_without_the_json_hashes_only(tmp_path):
+    for name, json_hash, label_hash in (("a", "1" * 64, "2" * 64), ("b", "9" * 64, "2" * 64)):
+        folder = tmp_path / name
+        (folder / "manifest").mkdir(parents=True)
+        files = {"json/1.json": json_hash, "label_2/1.txt": label_hash}
+        (folder / "manifest/1.json").write_text(json.dumps({"fingerprint": "f", "files": files}))
+    assert tree_differences(tmp_path / "a", tmp_path / "b") == []
+    (tmp_path / "b/manifest/1.json").write_text(
+        json.dumps({"fingerprint": "f", "files": {"json/1.json": "1" * 64, "label_2/1.txt": "3"}})
+    )
+    assert tree_differences(tmp_path / "a", tmp_path / "b") == ["differs: manifest/1.json"]

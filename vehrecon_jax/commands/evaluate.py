@@ -22,7 +22,7 @@ from vehrecon_jax.eval.kitti_results import (
 )
 from vehrecon_jax.eval.matching import DEFAULT_MATCH_IOU
 from vehrecon_jax.eval.tables import markdown_report
-from vehrecon_jax.runs.manifest import check_frame_id
+from vehrecon_jax.runs.manifest import frame_ids_option
 
 
 def register(subparsers) -> None:
@@ -130,12 +130,7 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.frames and args.split:
         raise InputError("--split", "give either --frames or --split, not both")
-    frames = [f.strip() for f in args.frames.split(",") if f.strip()] if args.frames else None
-    for frame_id in frames or ():
-        try:
-            check_frame_id(frame_id)
-        except ValueError as exc:
-            raise InputError("--frames", str(exc)) from None
+    frames = frame_ids_option(args.frames)
     if args.split:
         frames = read_split(args.split)
     compare = [_named_folder(text) for text in args.compare]

@@ -369,7 +369,7 @@ def _frame_results(args: argparse.Namespace, config: Config, dataset: KittiDatas
 
 def run(args: argparse.Namespace) -> int:
     from vehrecon_jax.runs import EXIT_FRAMES_FAILED, EXIT_OK
-    from vehrecon_jax.runs.manifest import check_frame_id, frame_done
+    from vehrecon_jax.runs.manifest import frame_done, frame_ids_option
 
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers", f"must be at least 1, got {args.workers}")
@@ -377,13 +377,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--allow-settings-change", "only applies with --resume")
     config = resolve_config(args)
     dataset = KittiDataset(args.root)
-    ids = [i.strip() for i in args.frames.split(",") if i.strip()] if args.frames else None
-    for frame_id in ids or ():
-        try:
-            check_frame_id(frame_id)
-        except ValueError as exc:
-            raise InputError("--frames", str(exc)) from None
-    ids = ids or dataset.frame_ids()
+    ids = frame_ids_option(args.frames) or dataset.frame_ids()
     if not ids:
         raise InputError(dataset.root, "no frames (image_2/*.png) to reconstruct")
     out: Path = args.out

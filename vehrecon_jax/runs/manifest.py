@@ -17,6 +17,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from vehrecon_jax.data.atomic import atomic_write_text
+from vehrecon_jax.errors import InputError
 from vehrecon_jax.runs.fingerprint import sha256_file
 
 MANIFEST_FOLDER = "manifest"
@@ -33,6 +34,20 @@ def check_frame_id(frame_id: str) -> str:
             "no leading '.')"
         )
     return frame_id
+
+
+def frame_ids_option(text: str | None, option: str = "--frames") -> list[str] | None:
+    """The ids of a comma-separated ``--frames`` value (None when not given), each checked by
+    :func:`check_frame_id`; a bad one is an InputError naming the option."""
+    if not text:
+        return None
+    ids = [i.strip() for i in text.split(",") if i.strip()]
+    for frame_id in ids:
+        try:
+            check_frame_id(frame_id)
+        except ValueError as exc:
+            raise InputError(option, str(exc)) from None
+    return ids
 
 
 def manifest_path(out: Path, frame_id: str) -> Path:
