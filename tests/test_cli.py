@@ -41,3 +41,27 @@ def test_console_script_runs():
         check=True,
     )
     assert "[smc]" in result.stdout and "n_particles = 200" in result.stdout
+
+
+def test_info_reads_what_it_lists(kitti_data, capsys):
+    assert cli.main(["info", str(kitti_data / "stereo2015_000046")]) == 0
+    out = capsys.readouterr().out
+    assert "left 1242x375" in out and "calib f 721.5 px" in out and "disp_occ_0 (" in out
+
+
+def test_info_reports_files_it_cannot_read(tmp_path, capsys):
+    import cv2
+    import numpy as np
+
+    root = tmp_path / "training"
+    for folder in ("image_2", "image_3", "calib", "label_2"):
+        (root / folder).mkdir(parents=True)
+    cv2.imwrite(str(root / "image_2/000000.png"), np.zeros((20, 30, 3), np.uint8))
+    cv2.imwrite(str(root / "image_3/000000.png"), np.zeros((20, 31, 3), np.uint8))
+    (root / "calib/000000.txt").write_text("P2: 1 0 0 0 0 1 0 0 0 0 1 0\n")
+    (root / "label_2/000000.txt").write_text("Car 0 0 0 1 2 3\n")
+    assert cli.main(["info", str(tmp_path)]) == 2
+    out = capsys.readouterr()
+    assert "right image is 31x20, left 30x20" in out.out
+    assert "missing P3" in out.out and "labels:" in out.out
+    assert "1 of 1 frames have files that cannot be read" in out.err
