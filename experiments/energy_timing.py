@@ -44,10 +44,7 @@ def workload_model():
 
         return load_shape_model(), "learned ASM"
     except (ImportError, AttributeError, FileNotFoundError, OSError):
-        from pathlib import Path
-
-        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-        from tests.energy.models import ellipsoid_model
+        from vehrecon_jax.testing.models import ellipsoid_model
 
         return ellipsoid_model(n_vertices=127), "convex-hull ellipsoid (fallback)"
 

@@ -22,11 +22,11 @@ from pathlib import Path
 import numpy as np
 
 from vehrecon_jax import viz
-from vehrecon_jax.commands.reconstruct import frame_key
 from vehrecon_jax.config import load_config
 from vehrecon_jax.data.kitti import KittiDataset, read_disparity_png, read_labels, write_image
 from vehrecon_jax.geometry.label_pose import label_pose_to_state
 from vehrecon_jax.pipeline import reconstructor_for
+from vehrecon_jax.runs.frames import frame_key
 from vehrecon_jax.stereo.scene_layout import scene_layout_from_disparity
 
 REPO = Path(__file__).resolve().parents[1]

@@ -1,6 +1,6 @@
 """Pose recovery of the sampler on observations generated from the shape model itself.
 
-The scenes of ``tests/inference/synthetic_scene.py`` (seeds 0..N-1), initial particles from
+The scenes of ``vehrecon_jax/testing/synthetic_scene.py`` (seeds 0..N-1), initial particles from
 ``initial_particle`` with every second heading turned by 180 degrees, all vehicles in one
 ``infer_vehicles`` call at the paper's settings. Prints, per variant, the position and heading
 errors, the estimate's energy and the energy at the true state.
@@ -15,20 +15,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
-from pathlib import Path
 
 import jax
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from tests.inference import synthetic_scene  # noqa: E402
 from vehrecon_jax.config import EnergyConfig, SMCConfig  # noqa: E402
 from vehrecon_jax.energy.total import energy_terms, make_energy_fn  # noqa: E402
 from vehrecon_jax.inference.smc import wrap_heading  # noqa: E402
 from vehrecon_jax.shape.asset import load_shape_model  # noqa: E402
+from vehrecon_jax.testing import synthetic_scene  # noqa: E402
 
 
 def main() -> int:

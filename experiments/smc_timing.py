@@ -3,7 +3,7 @@
 For each energy variant: compile time (first call minus a later call) and, over ``--repeats``
 later calls, wall time and process CPU time per vehicle (CPU time is the honest figure on a
 machine shared with other jobs; on an idle 2-core machine the wall time lies between CPU/2 and
-CPU). The workload is one vehicle of ``tests/inference/synthetic_scene.py``: ``--points``
+CPU). The workload is one vehicle of ``vehrecon_jax/testing/synthetic_scene.py``: ``--points``
 visible surface points, keypoint and wireframe heatmaps of ``--heatmap`` pixels, a 24 x 24
 free-space window, the default shape model.
 
@@ -15,21 +15,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
 from pathlib import Path
 
 import jax
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from tests.inference import synthetic_scene  # noqa: E402
 from vehrecon_jax.config import EnergyConfig, SMCConfig  # noqa: E402
 from vehrecon_jax.energy.total import make_energy_fn  # noqa: E402
 from vehrecon_jax.inference.estimate import infer_vehicle  # noqa: E402
 from vehrecon_jax.inference.smc import energy_evaluations  # noqa: E402
 from vehrecon_jax.shape.asset import load_shape_model  # noqa: E402
+from vehrecon_jax.testing import synthetic_scene  # noqa: E402
 
 
 def main() -> int:

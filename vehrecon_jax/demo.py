@@ -37,8 +37,8 @@ def make_demo_dataset(
     out: str | Path, frames: int = 3, seed: int = 0, min_vehicles: int = 2, max_vehicles: int = 4
 ) -> Path:
     """Renders ``frames`` KITTI-layout frames of template vehicles into ``out/training``."""
-    from vehrecon_jax.commands.synth import FrameJob
     from vehrecon_jax.synth.frame import SynthConfig
+    from vehrecon_jax.synth.frame_job import FrameJob
     from vehrecon_jax.synth.vehicles import template_keypoints
     from vehrecon_jax.synth.writer import make_folders
 
@@ -77,11 +77,11 @@ def run_demo(out: str | Path, frames: int = 3, seed: int = 0, config=None) -> di
     Writes ``out/scenes/training/...`` (KITTI layout with ground truth),
     ``out/reconstruction/{label_2,json,pictures}`` and ``out/metrics.json``.
     """
-    from vehrecon_jax.commands.reconstruct import process_frame
     from vehrecon_jax.data.kitti import KittiDataset
     from vehrecon_jax.eval.kitti_results import evaluate_folder
     from vehrecon_jax.eval.tables import markdown_report
     from vehrecon_jax.pipeline import reconstructor_for
+    from vehrecon_jax.runs.frames import process_frame
 
     out = Path(out)
     config = demo_config(config)

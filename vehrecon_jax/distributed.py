@@ -1,10 +1,10 @@
 """Dataset-scale reconstruction: the frames of a run spread over Dask distributed workers.
 
 Frames are independent (each has its own PRNG key, derived from the seed and the frame id by
-:func:`vehrecon_jax.commands.reconstruct.frame_key`), so a run is one task per frame and the
+:func:`vehrecon_jax.runs.frames.frame_key`), so a run is one task per frame and the
 outputs do not depend on which worker ran which frame, nor in which order: they are the serial
 run's outputs. Each task runs
-:func:`vehrecon_jax.commands.reconstruct.reconstruct_frame_task` on a worker, which takes its
+:func:`vehrecon_jax.runs.frames.reconstruct_frame_task` on a worker, which takes its
 :class:`~vehrecon_jax.pipeline.Reconstructor` from :func:`~vehrecon_jax.pipeline.reconstructor_for`,
 cached per config and process: the shape model and CNN are loaded, and the energy compiled, once
 per worker process, then reused by every frame that worker runs.
@@ -27,9 +27,9 @@ import logging
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from vehrecon_jax.commands.reconstruct import reconstruct_frame_task
 from vehrecon_jax.config import Config
 from vehrecon_jax.errors import InputError
+from vehrecon_jax.runs.frames import reconstruct_frame_task
 
 log = logging.getLogger(__name__)
 

@@ -602,6 +602,12 @@ def reconstructor_for(config: Config) -> Reconstructor:
     return _DEFAULT_RECONSTRUCTORS[config]
 
 
+def reconstructor_count() -> int:
+    """How many Reconstructors :func:`reconstructor_for` holds in this process (one per config:
+    a distributed run reports it per worker to show that each compiled once)."""
+    return len(_DEFAULT_RECONSTRUCTORS)
+
+
 def load_cnn(config: Config):
     """The CNN predictor named by ``config.cnn.weights`` ("shipped": the package's; "" or
     "none": no CNN)."""

@@ -124,7 +124,7 @@ def test_kill_after_json_before_vehicles_redoes_the_frame(scene, tmp_path, monke
             raise Killed()
         return real(path, text)
 
-    monkeypatch.setattr("vehrecon_jax.commands.reconstruct.atomic_write_text", dies_on_vehicles)
+    monkeypatch.setattr("vehrecon_jax.runs.frames.atomic_write_text", dies_on_vehicles)
     with pytest.raises(Killed):
         _run(root, config, out, "--frames", "000000")
     monkeypatch.undo()

@@ -10,10 +10,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.energy.models import box_model
 from tests.energy.scenes import jitted, make_scene, perturb
 from vehrecon_jax.config import EnergyConfig
 from vehrecon_jax.energy.freespace import freespace_overlap, freespace_weight, ground_box
+from vehrecon_jax.testing.models import box_model
 
 CFG = EnergyConfig()
 MODEL = box_model()

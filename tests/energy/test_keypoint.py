@@ -8,7 +8,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tests.energy.models import box_model
 from tests.energy.scenes import jitted, jitted_value_and_grad, make_scene, perturb
 from vehrecon_jax.config import EnergyConfig
 from vehrecon_jax.energy.heatmap import (
@@ -21,6 +20,7 @@ from vehrecon_jax.energy.keypoint import HEATMAP_EPSILON, keypoint_heatmap
 from vehrecon_jax.geometry.camera import project, project_right
 from vehrecon_jax.geometry.ground import vehicle_to_camera
 from vehrecon_jax.shape.model import synthesize
+from vehrecon_jax.testing.models import box_model
 
 CFG = EnergyConfig()
 MODEL = box_model()

@@ -11,11 +11,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.energy.models import box_model
 from tests.energy.scenes import jitted, make_scene, perturb
 from vehrecon_jax.config import EnergyConfig
 from vehrecon_jax.energy.point_to_mesh import huber_from_squared, point_to_mesh_huber
 from vehrecon_jax.geometry.ground import GroundFrame
+from vehrecon_jax.testing.models import box_model
 
 CFG = EnergyConfig()
 MODEL = box_model()

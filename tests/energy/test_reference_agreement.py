@@ -6,11 +6,11 @@ import jax
 import numpy as np
 import pytest
 
-from tests.energy import reference
-from tests.energy.models import box_model, ellipsoid_model
 from tests.energy.scenes import as_float64, jitted, jitted_value_and_grad, make_scene, perturb
 from vehrecon_jax.config import EnergyConfig
 from vehrecon_jax.energy import total
+from vehrecon_jax.testing import reference
+from vehrecon_jax.testing.models import box_model, ellipsoid_model
 
 MODELS = {"box": box_model(), "ellipsoid": ellipsoid_model(n_vertices=40, n_edges=16)}
 TERMS = ("3d", "keypoint", "wireframe", "position", "orientation", "shape", "shape_mean")

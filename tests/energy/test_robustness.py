@@ -8,11 +8,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tests.energy.models import box_model
 from tests.energy.scenes import all_finite, jitted_value_and_grad, make_scene
 from vehrecon_jax.config import EnergyConfig
 from vehrecon_jax.energy import total
 from vehrecon_jax.state import VehicleState
+from vehrecon_jax.testing.models import box_model
 
 CFG = EnergyConfig()
 MODEL = box_model()

@@ -11,10 +11,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.energy.models import box_model
 from tests.energy.scenes import make_scene
 from vehrecon_jax.energy.shape_prior import shape_prior, shape_prior_mean
 from vehrecon_jax.state import VehicleState
+from vehrecon_jax.testing.models import box_model
 
 MODEL = box_model()
 OBS, STATE = make_scene(MODEL, seed=0)

@@ -7,12 +7,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tests.energy.models import box_model
 from tests.energy.scenes import all_finite, as_float64, make_scene, perturb
 from vehrecon_jax.config import EnergyConfig, load_config
 from vehrecon_jax.energy import total
 from vehrecon_jax.errors import InputError
 from vehrecon_jax.state import VehicleState
+from vehrecon_jax.testing.models import box_model
 
 MODEL = box_model()
 OBS, STATE = make_scene(MODEL, seed=9)

@@ -11,11 +11,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.energy.models import box_model
 from tests.energy.scenes import make_scene
 from vehrecon_jax.energy.viewpoint import viewpoint_prior
 from vehrecon_jax.geometry.viewpoint import viewpoint_azimuth
 from vehrecon_jax.state import VehicleState
+from vehrecon_jax.testing.models import box_model
 
 MODEL = box_model()
 OBS, STATE = make_scene(MODEL, seed=0)

@@ -10,7 +10,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.energy.models import box_model
 from tests.energy.scenes import all_finite, jitted, jitted_value_and_grad, make_scene, perturb
 from vehrecon_jax.config import EnergyConfig
 from vehrecon_jax.energy.heatmap import pad_heatmaps
@@ -21,6 +20,7 @@ from vehrecon_jax.energy.wireframe import (
     wireframe_bhattacharyya,
     wireframe_images,
 )
+from vehrecon_jax.testing.models import box_model
 
 CFG = EnergyConfig()
 MODEL = box_model()

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.energy import reference
 from vehrecon_jax.geometry.polygon import cell_overlap, clip_half_plane, grid_overlaps, polygon_area
+from vehrecon_jax.testing import reference
 
 seeds = st.integers(0, 2**31 - 1)
 grid_overlaps_jit = jax.jit(grid_overlaps, static_argnums=(2, 3))

@@ -12,7 +12,6 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.energy import reference
 from vehrecon_jax.geometry.triangle import (
     nearest_faces,
     point_mesh_distance_sq,
@@ -20,6 +19,7 @@ from vehrecon_jax.geometry.triangle import (
     triangle_constants,
     triangle_frames,
 )
+from vehrecon_jax.testing import reference
 
 seeds = st.integers(0, 2**31 - 1)
 mesh_distance_sq = jax.jit(point_mesh_distance_sq)

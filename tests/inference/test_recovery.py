@@ -69,11 +69,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tests.inference import synthetic_scene
 from vehrecon_jax.config import LONG_SCHEDULE, EnergyConfig, SMCConfig
 from vehrecon_jax.energy import total as energy_total
 from vehrecon_jax.inference.smc import wrap_heading
 from vehrecon_jax.shape import asset as shape_asset
+from vehrecon_jax.testing import synthetic_scene
 
 pytestmark = pytest.mark.slow
 

@@ -1,9 +1,8 @@
 """The peers each speed-up is a ratio against, run on the same inputs as the energies.
 
 - ``numpy_reference``: the energies' independent NumPy float64 reference of every term
-  (``tests/energy/reference.py``: plain loops, Ericson's closest point). It lives in the test
-  tree, which is not part of the installed package, so it is loaded from the repository by file
-  path (nothing is moved or copied); without a repository checkout the baseline is skipped.
+  (:mod:`vehrecon_jax.testing.reference`: plain loops, Ericson's closest point), the same module
+  the tests use as their oracle.
 - ``trimesh_3d``: the 3D term with ``trimesh.proximity.closest_point`` for the distances (one
   ``Trimesh`` of ``M(gamma)`` per particle, since every particle has its own shape, which also
   rebuilds trimesh's R-tree), the Huber loss in NumPy.
@@ -16,10 +15,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-from functools import lru_cache
-from pathlib import Path
-
 import jax.numpy as jnp
 import numpy as np
 
@@ -30,24 +25,12 @@ from vehrecon_jax.geometry.triangle import point_triangle_distance_sq, triangle_
 from vehrecon_jax.shape.model import ShapeModel, synthesize
 from vehrecon_jax.state import VehicleState
 
-#: Where the energies' NumPy reference lives, relative to the repository root.
-REFERENCE_PATH = Path("tests") / "energy" / "reference.py"
 
-
-def repository_root() -> Path:
-    return Path(__file__).resolve().parents[2]
-
-
-@lru_cache(maxsize=1)
 def load_numpy_reference():
-    """The module ``tests/energy/reference.py`` of this checkout, or None when it is absent."""
-    path = repository_root() / REFERENCE_PATH
-    if not path.is_file():
-        return None
-    spec = importlib.util.spec_from_file_location("vehrecon_benchmark_energy_reference", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    """The energies' NumPy float64 reference module (:mod:`vehrecon_jax.testing.reference`)."""
+    from vehrecon_jax.testing import reference
+
+    return reference
 
 
 def particle(states: VehicleState, index: int) -> VehicleState:

@@ -122,7 +122,7 @@ def render_section(results: dict, plots_dir: str | None = None) -> str:
         )
     lines += [
         "",
-        "The NumPy reference (`tests/energy/reference.py`, loaded from the checkout by file path) "
+        "The NumPy reference (`vehrecon_jax/testing/reference.py`, the tests' float64 oracle) "
         "is timed per particle on the first particles of the same population until "
         f"{settings['reference_budget_s']:.0f} s have passed (at least one, at most "
         f"{settings['reference_max_particles']}), with NumPy inputs.",

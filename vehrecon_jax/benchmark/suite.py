@@ -319,9 +319,7 @@ def bench_baselines(workload, settings: BenchSettings, cfg: EnergyConfig, values
     model_np = jax.tree_util.tree_map(np.asarray, model)
 
     reference = baselines.load_numpy_reference()
-    if reference is None:
-        _log("NumPy reference not found (no repository checkout): numpy_* baselines skipped")
-    else:
+    if reference is not None:
         for name in settings.terms:
             computed = []
 

@@ -207,7 +207,6 @@ def frame_terms(
     ``key_index`` (default ``round_index``)."""
     import jax
 
-    from vehrecon_jax.commands.reconstruct import frame_key
     from vehrecon_jax.eval.matching import match_by_iou
     from vehrecon_jax.geometry.label_pose import label_pose_to_state
     from vehrecon_jax.inference.wrong_states import (
@@ -215,6 +214,7 @@ def frame_terms(
         pose_errors,
         with_states,
     )
+    from vehrecon_jax.runs.frames import frame_key
 
     left, right = frame.load_stereo()
     calib = frame.load_calib()

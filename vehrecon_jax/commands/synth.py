@@ -15,11 +15,10 @@ import logging
 import time
 from pathlib import Path
 
-import numpy as np
-
 from vehrecon_jax.commands import SUMMARIES
 from vehrecon_jax.data.atomic import atomic_write_text
 from vehrecon_jax.errors import InputError
+from vehrecon_jax.synth.frame_job import FrameJob
 from vehrecon_jax.synth.vehicles import registered_keypoints_function as annotation_function
 
 log = logging.getLogger(__name__)
@@ -149,29 +148,3 @@ def _init_worker(cad, config, training, seed, keypoints, cache_dir) -> None:
 
 def _run_frame(index: int) -> tuple[int, int, int]:
     return _JOB(index)
-
-
-class FrameJob:
-    """Renders, labels and writes frame ``index``."""
-
-    def __init__(self, library, config, training, seed, keypoints_of):
-        self.library, self.config, self.training = library, config, training
-        self.seed, self.keypoints_of = seed, keypoints_of
-
-    def __call__(self, index: int) -> tuple[int, int, int]:
-        from vehrecon_jax.synth.frame import make_frame
-        from vehrecon_jax.synth.labels import frame_labels
-        from vehrecon_jax.synth.writer import write_frame
-
-        frame = make_frame(np.random.default_rng([self.seed, index]), self.library, self.config)
-        labels, records = frame_labels(frame, self.config.intrinsics)
-        write_frame(
-            self.training,
-            f"{index:06d}",
-            frame,
-            labels,
-            records,
-            self.config.intrinsics,
-            self.keypoints_of,
-        )
-        return index, len(frame.vehicles), len(labels)
