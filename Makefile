@@ -22,8 +22,10 @@ $(STAMP): pyproject.toml constraints.txt
 demo: $(STAMP)
 	$(BIN)/vehrecon demo --out demo_out
 
+# Two test processes, one file each at a time (files share session fixtures): 17.6 -> 14.7 min
+# on this 2-core machine on 2026-12-21 (25 % steal time that day).
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -p no:cacheprovider tests; rc=$$?; \
+	$(BIN)/python -m pytest -q -p no:cacheprovider -n 2 --dist loadfile tests; rc=$$?; \
 	  if [ $$rc -eq 5 ]; then echo "no tests collected"; exit 0; fi; exit $$rc
 
 # The XLA_FLAGS in effect (default above) are recorded in docs/benchmarks.json.
