@@ -19,6 +19,7 @@ import sys
 from vehrecon_jax import __version__
 from vehrecon_jax.commands import MODULES, SUMMARIES
 from vehrecon_jax.errors import InputError
+from vehrecon_jax.runs import EXIT_INPUT_ERROR
 
 #: CLI names of the subcommands, in the order ``--help`` lists them.
 COMMANDS = tuple(MODULES)
@@ -28,10 +29,6 @@ Pose, type and shape of vehicles from calibrated stereo images, by fitting a
 subcategory-aware deformable shape model (Coenen & Rottensteiner) with a
 sequential Monte Carlo sampler. Run 'vehrecon COMMAND --help' for details.
 """
-
-#: Exit status when some frames of a batch failed (the others were written; failures.json
-#: lists them). 2 is argparse's usage-error status, used here for every input error.
-EXIT_INPUT_ERROR = 2
 
 _ROLE = re.compile(r":(?:mod|func|class|meth|attr|data|obj|exc|ref|doc|file|py:\w+):`~?([^`]+)`")
 _LITERAL = re.compile(r"``([^`]+)``")

@@ -83,7 +83,7 @@ def dumps_commented_toml(config) -> str:
     """``config`` as TOML with each section's summary and, above each field, its comment, its
     unit (from the name's suffix) and its default; a value that differs from the default says
     so."""
-    from vehrecon_jax.config import _toml_value
+    from vehrecon_jax.config import toml_value
 
     defaults = type(config)()
     lines = [
@@ -100,7 +100,7 @@ def dumps_commented_toml(config) -> str:
             if dataclasses.is_dataclass(value):
                 continue
             default = getattr(default_obj, f.name)
-            note = f"default {_toml_value(default)}"
+            note = f"default {toml_value(default)}"
             unit = field_unit(f.name)
             if unit and f"[{unit}]" not in comments[f.name]:
                 note = f"unit {unit}; {note}"
@@ -108,7 +108,7 @@ def dumps_commented_toml(config) -> str:
                 note = "changed; " + note
             comment = comments[f.name]
             out.extend(_wrap(f"{comment} ({note})" if comment else f"({note})"))
-            out.append(f"{f.name} = {_toml_value(value)}")
+            out.append(f"{f.name} = {toml_value(value)}")
         return out
 
     lines.extend(field_lines(config, defaults))

@@ -193,6 +193,11 @@ def run(args: argparse.Namespace) -> int:
             recorded = {}
     # failures.json is the truth for the folder: a frame done (now or before) has no entry
     recorded = {k: v for k, v in recorded.items() if k not in ids or k in todo}
+
+    def save_failures():
+        atomic_write_text(failures_path, json.dumps(recorded, indent=2, sort_keys=True) + "\n")
+
+    save_failures()
     failures, done, vehicles, seconds = {}, 0, 0, 0.0
     results = _frame_results(args, config, dataset, todo)
     for result in tqdm(results, total=len(todo), desc="frames", unit="frame", disable=None):
@@ -204,9 +209,7 @@ def run(args: argparse.Namespace) -> int:
             vehicles += result["vehicles"]
             seconds += result["seconds"]
             recorded.pop(result["frame"], None)
-        atomic_write_text(failures_path, json.dumps(recorded, indent=2, sort_keys=True) + "\n")
-    if not todo:
-        atomic_write_text(failures_path, json.dumps(recorded, indent=2, sort_keys=True) + "\n")
+        save_failures()
     failures = {frame_id: failures[frame_id] for frame_id in todo if frame_id in failures}
     print(
         f"{done} frames reconstructed ({vehicles} vehicles, {seconds:.1f} s), "

@@ -24,6 +24,7 @@ from vehrecon_jax.data.atomic import atomic_write_text
 from vehrecon_jax.data.kitti import Frame, KittiDataset, format_label
 from vehrecon_jax.energy.total import active_terms
 from vehrecon_jax.errors import InputError
+from vehrecon_jax.runs.manifest import PICTURE_KINDS
 
 log = logging.getLogger(__name__)
 
@@ -160,7 +161,8 @@ def write_pictures(reconstructor, result, left, prefix: Path, reference_labels=N
     overlay = viz.draw_wireframes(
         left, result.rig, result.layout.frame, model, states, height, names
     )
-    write_image(f"{prefix}_wireframes.png", overlay)
+    paths = {kind: Path(f"{prefix}_{kind}.png") for kind in PICTURE_KINDS}
+    write_image(paths["wireframes"], overlay)
     cloud = result.layout.cloud.points
     ground_points = result.layout.frame.to_ground(np.asarray(cloud, np.float64))
     references = [
@@ -169,7 +171,7 @@ def write_pictures(reconstructor, result, left, prefix: Path, reference_labels=N
         if label.type in ("Car", "Van", "Truck")
     ]
     viz.birds_eye(
-        f"{prefix}_bev.png",
+        paths["bev"],
         ground_points,
         result.layout.free_space,
         [viz.vehicle_footprint(model, s) for s in states],
@@ -183,12 +185,12 @@ def write_pictures(reconstructor, result, left, prefix: Path, reference_labels=N
         else None
     )
     viz.view_3d(
-        f"{prefix}_3d.png",
+        paths["3d"],
         vehicle_points,
         [(e.keypoints, np.asarray(model.faces)) for e in result.estimates],
         names=names,
     )
-    return [Path(f"{prefix}_{name}.png") for name in ("wireframes", "bev", "3d")]
+    return list(paths.values())
 
 
 def reconstruct_frame_task(

@@ -22,6 +22,10 @@ from vehrecon_jax.runs.fingerprint import sha256_file
 
 MANIFEST_FOLDER = "manifest"
 
+#: The pictures of a frame, ``OUT/pictures/<id>_<kind>.png`` (``reconstruct --pictures``).
+PICTURE_KINDS = ("wireframes", "bev", "3d")
+_PICTURES = "|".join(PICTURE_KINDS)
+
 #: A frame id names files: letters, digits, '_', '-' and '.', not starting with '.'.
 FRAME_ID = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9_.-]*$")
 
@@ -66,7 +70,7 @@ def frame_files(out: Path, frame_id: str) -> list[Path]:
     mesh = re.compile(rf"^{re.escape(frame_id)}_\d+\.ply$")
     if (out / "mesh").is_dir():
         found += sorted(p for p in (out / "mesh").iterdir() if mesh.match(p.name))
-    pictures = re.compile(rf"^{re.escape(frame_id)}_(wireframes|bev|3d)\.png$")
+    pictures = re.compile(rf"^{re.escape(frame_id)}_({_PICTURES})\.png$")
     if (out / "pictures").is_dir():
         found += sorted(p for p in (out / "pictures").iterdir() if pictures.match(p.name))
     return found
@@ -127,7 +131,7 @@ def remove_frame_outputs(out: Path, frame_id: str) -> None:
 def _temporaries(out: Path, frame_id: str) -> list[Path]:
     """Temporary files of the frame's atomic writes that a killed process left behind."""
     pattern = re.compile(
-        rf"^\.{re.escape(frame_id)}(\.txt|\.json|_\d+\.ply|_(wireframes|bev|3d)\.png)\.\w+\.tmp$"
+        rf"^\.{re.escape(frame_id)}(\.txt|\.json|_\d+\.ply|_({_PICTURES})\.png)\.\w+\.tmp$"
     )
     found = []
     for folder in ("label_2", "json", "vehicles", "mesh", "pictures", MANIFEST_FOLDER):
