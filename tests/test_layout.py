@@ -1,6 +1,7 @@
 """The package's import structure: no import circle (lazy imports included), the library never
-imports the application (``vehrecon_jax.commands``), and nothing in the package or the
-experiments reads the test tree."""
+imports the application (``vehrecon_jax.commands``), nothing in the package or the
+experiments reads the test tree, and no package file points outside the repository for its
+conventions."""
 
 from __future__ import annotations
 
@@ -107,3 +108,19 @@ def test_experiments_import_no_command_module():
     for path in (ROOT / "experiments").glob("*.py"):
         imported = _imports(path, "experiments." + path.stem, modules)
         assert not [m for m in imported if m.startswith("vehrecon_jax.commands")], path
+
+
+def test_no_package_file_points_to_the_shared_design_notes():
+    # the shared design notes are not part of the repository; the conventions they set live in
+    # docs/conventions.md, which travels with the code
+    mentions = [
+        str(path.relative_to(ROOT))
+        for path in PACKAGE.rglob("*")
+        if path.is_file()
+        and path.suffix in {".py", ".md", ".json", ".toml", ".txt"}
+        and "DESIGN.md" in path.read_text(encoding="utf-8", errors="replace")
+    ]
+    assert mentions == []
+    conventions = (ROOT / "docs" / "conventions.md").read_text(encoding="utf-8")
+    for topic in ("Ground frame G", "Vehicle frame V", "Keypoint term", "Wireframe term"):
+        assert topic in conventions, topic

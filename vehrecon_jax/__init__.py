@@ -1,6 +1,6 @@
 """vehrecon_jax: vehicle pose, type and shape from stereo images (Coenen & Rottensteiner).
 
-The package is laid out by concept (see ``../shared/DESIGN.md`` and the README):
+The package is laid out by concept (see the README's layout table and ``docs/conventions.md``):
 geometry, data, shape, stereo, detect, cnn, energy, inference, render/synth, eval, and
 :mod:`vehrecon_jax.pipeline`, which chains them.
 

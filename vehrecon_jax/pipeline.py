@@ -2,9 +2,9 @@
 
 ``stereo pair + calib -> disparity -> points -> ground plane -> free-space grid -> detections ->
 CNN observations -> per-vehicle Observation -> SMC (all vehicles of the frame batched) ->
-estimates`` (``../shared/DESIGN.md``). Every stage is swappable by config (matcher, detector,
-variant, CNN weights) and every intermediate is kept in :class:`FrameResult` for debugging and
-pictures.
+estimates`` (the README's data flow; frames and signs: ``docs/conventions.md``). Every stage is
+swappable by config (matcher, detector, variant, CNN weights) and every intermediate is kept in
+:class:`FrameResult` for debugging and pictures.
 
 :class:`Reconstructor` holds what is expensive to make and safe to reuse across frames: the shape
 model, the CNN and the jitted energy (one compilation per shape bucket for a whole run).

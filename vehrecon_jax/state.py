@@ -13,7 +13,7 @@ class VehicleState(NamedTuple):
     Attributes:
       translation: (..., 2) position t of the V origin (bottom centre) in the ground frame G, m.
       heading: (...) theta, rotation about z_G from x_G to the vehicle's forward axis, radians.
-      shape: (..., n_s) ASM coefficients gamma, in standard deviations (DESIGN.md).
+      shape: (..., n_s) ASM coefficients gamma, in standard deviations (docs/conventions.md).
     """
 
     translation: jnp.ndarray

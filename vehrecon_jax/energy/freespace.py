@@ -1,4 +1,4 @@
-"""Position prior from the free-space grid map (paper Eq. Efree; DESIGN.md for the sign).
+"""Position prior from the free-space grid map (paper Eq. Efree; docs/conventions.md for the sign).
 
 ``E_P = -(lambda_Phi / A_B) sum_g log(1 - rho_g) o(M_B, Phi_g)``  (>= 0)
 

@@ -1,4 +1,4 @@
-"""Keypoint likelihood (paper, "Keypoint likelihood"; DESIGN.md for the sign).
+"""Keypoint likelihood (paper, "Keypoint likelihood"; docs/conventions.md for the sign).
 
 ``E_K = (1 / 2U) sum_{i in {l, r}} sum_c delta_c log(1 - H_i^c(u_i^c))``
 

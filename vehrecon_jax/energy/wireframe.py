@@ -1,4 +1,4 @@
-"""Wireframe likelihood (paper, "Wireframe likelihood"; DESIGN.md for the closed form).
+"""Wireframe likelihood (paper, "Wireframe likelihood"; docs/conventions.md for the closed form).
 
 ``E_W = (1/2) sum_{i in {l, r}} sum_{w in sides} log(1 - BC(I_i^w, H_i^w))``
 

@@ -1,6 +1,6 @@
 """Rectified stereo rig: projection, triangulation from disparity, depth uncertainty.
 
-Frames (``../shared/DESIGN.md``): the camera frame C is the rectified *left* camera (KITTI's
+Frames (``docs/conventions.md``): the camera frame C is the rectified *left* camera (KITTI's
 camera 2), x right, y down, z forward, origin at its projection centre. KITTI labels and LiDAR
 calibrations live in the rectified camera-0 frame instead; the two differ by the translation
 ``offset`` read from the 4th column of P2 (``X_C = X_cam0 + offset``), which is non-zero in

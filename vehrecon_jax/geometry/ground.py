@@ -1,6 +1,6 @@
 """The ground plane, the ground frame G and the vehicle frame V.
 
-Conventions (``../shared/DESIGN.md``):
+Conventions (``docs/conventions.md``):
 
 - Plane in C: ``n . X + d = 0`` with ``|n| = 1`` and ``n`` pointing up, away from the road
   (roughly ``-y_C``). The camera is above the road, so ``d > 0`` is the camera height.

@@ -5,7 +5,7 @@ Exemplar keypoints (N, K, 3) are stacked into vectors of length 3K. With the mea
 centred data matrix ``D`` (N x 3K), the eigen-decomposition of the sample covariance
 ``D^T D / (N - 1)`` gives unit eigenvectors ``e_s`` and eigenvalues ``sigma_s^2`` (computed by
 the SVD of ``D``; at most N - 1 are non-zero). A shape is ``M(gamma) = m + sum_s gamma_s sigma_s
-e_s`` with gamma in standard deviations (DESIGN.md).
+e_s`` with gamma in standard deviations (docs/conventions.md).
 
 Type modes: with ``A = [sigma_1 e_1, ..., sigma_n e_n]`` (3K x n) and the mean shape ``m^tau`` of
 the exemplars of type tau, ``gamma^tau = (A^T A)^-1 A^T (m^tau - m)`` (least squares).

@@ -1,7 +1,7 @@
 """The learned shape model as a pytree, and ``synthesize`` (paper Eq. ASM).
 
 ``M(gamma) = m + sum_s gamma_s sigma_s e_s``: ``basis[s] = sigma_s e_s`` is stored pre-scaled, so
-gamma is in standard deviations (DESIGN.md).
+gamma is in standard deviations (docs/conventions.md).
 
 This module is the contract between shape learning (which fills it) and the energies, sampler,
 renderer and CNN (which read it). Arrays are pytree leaves; names and provenance are static.
