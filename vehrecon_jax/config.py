@@ -369,6 +369,19 @@ class DetectConfig:
 
 #: Ablation variants of the paper's "Test setup", plus gradient refinement.
 VARIANTS = ("base", "base_s", "base_s_p_o", "base_k_w", "full", "full_refine")
+#: Variants whose sampler adds gradient refinement of its final seeds (beyond the paper).
+REFINING_VARIANTS = ("full_refine",)
+
+
+def smc_for_variant(smc: SMCConfig, variant: str) -> SMCConfig:
+    """The sampler settings ``variant`` runs with: a refining variant turns ``refine`` on.
+
+    The one place of this rule: :class:`Config` applies it however the config is built (TOML,
+    overrides, the constructor), and the benchmark applies it to its per-variant sampler.
+    """
+    if variant in REFINING_VARIANTS and not smc.refine:
+        return dataclasses.replace(smc, refine=True)
+    return smc
 
 
 @dataclasses.dataclass(frozen=True)
@@ -381,6 +394,10 @@ class Config:
     cnn: CNNConfig = CNNConfig()  # section [cnn]
     detect: DetectConfig = DetectConfig()  # section [detect]
     seed: int = 0  # PRNG seed of the sampler: the same seed gives the same result
+
+    def __post_init__(self):
+        # variant = "full_refine" refines even where [smc] refine was left at its default
+        object.__setattr__(self, "smc", smc_for_variant(self.smc, self.energy.variant))
 
 
 def _check_type(value: Any, annotation: Any) -> bool:

@@ -41,7 +41,7 @@ from vehrecon_jax.benchmark.timing import (
     time_jitted,
 )
 from vehrecon_jax.benchmark.workload import build_workload, particles, with_faces
-from vehrecon_jax.config import LONG_SCHEDULE, EnergyConfig, SMCConfig
+from vehrecon_jax.config import LONG_SCHEDULE, EnergyConfig, SMCConfig, smc_for_variant
 from vehrecon_jax.energy import total
 from vehrecon_jax.energy.point_to_mesh import point_to_mesh_huber
 from vehrecon_jax.geometry.ground import camera_to_vehicle
@@ -223,8 +223,8 @@ class EnergyFns:
 
 
 def _smc_config(base: SMCConfig, variant: str) -> SMCConfig:
-    """``base`` with the gradient refinement on for ``full_refine``."""
-    return dataclasses.replace(base, refine=base.refine or variant == "full_refine")
+    """``base`` as ``variant`` runs it (refinement on for ``full_refine``)."""
+    return smc_for_variant(base, variant)
 
 
 def _infer(workloads, energy_fn, config: SMCConfig, key):

@@ -112,9 +112,7 @@ def register(subparsers) -> None:
 def resolve_config(args: argparse.Namespace) -> Config:
     overrides: dict = {}
     if args.variant:
-        overrides.setdefault("energy", {})["variant"] = args.variant
-        if args.variant == "full_refine":
-            overrides.setdefault("smc", {})["refine"] = True
+        overrides.setdefault("energy", {})["variant"] = args.variant  # Config adds its refine
     if args.detector:
         overrides.setdefault("detect", {})["source"] = args.detector
     if args.cnn_weights is not None:
