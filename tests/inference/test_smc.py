@@ -21,7 +21,9 @@ from vehrecon_jax.inference.smc import (
     run_smc,
     select_seeds,
     separated_seeds,
+    state_dims,
     step,
+    unit_noise,
     wrap_heading,
 )
 from vehrecon_jax.state import VehicleState
@@ -138,7 +140,7 @@ def test_run_equals_init_then_steps_by_hand():
     step_jit = jax.jit(step, static_argnames=("energy", "config"))
     state = init_jit(keys[0], start(), bowl_at_target, config)
     for j in range(1, config.n_iterations + 1):
-        state = step_jit(keys[j], state, bowl_at_target, config)
+        state, _ = step_jit(keys[j], state, bowl_at_target, config)
         # Separately compiled programs may fuse, hence round, differently: equal to ulps.
         np.testing.assert_allclose(
             np.asarray(trace.best_energy[j - 1]), np.asarray(state.best_energy), rtol=1e-6
@@ -186,7 +188,7 @@ def _population(key, n=CONFIG.n_particles):
 def test_step_draws_n_p_over_n_b_offspring_per_seed_within_the_shrunk_interval(keep_seeds):
     config = dataclasses.replace(CONFIG, keep_seeds=keep_seeds)
     state = _population(jax.random.key(5))
-    new = step(jax.random.key(6), state, lambda s: bowl(s, OBS), config)
+    new, _ = step(jax.random.key(6), state, lambda s: bowl(s, OBS), config)
     assert int(new.iteration) == 3
     n_b, per_seed = config.n_seeds, config.n_particles // config.n_seeds
     order = np.argsort(np.asarray(state.energies))[:n_b]
@@ -361,3 +363,23 @@ def test_offspring_lie_within_their_seed_interval(seed, width):
     assert np.all(np.abs(kids.translation - np.asarray(seeds.translation)[:, None]) <= width + 1e-5)
     assert np.all(heading_error(kids.heading, np.asarray(seeds.heading)[:, None]) <= width + 1e-5)
     assert np.all(np.abs(kids.shape - np.asarray(seeds.shape)[:, None]) <= 2 * width + 1e-5)
+
+
+def test_step_from_a_key_is_the_step_from_its_noise_and_the_scan_body():
+    """One path: ``step(key)`` = ``step(unit_noise(key))``, and its info is the trace's row."""
+    config = dataclasses.replace(CONFIG, n_iterations=1)
+    state = _population(jax.random.key(5))
+    energy = lambda s: bowl(s, OBS)  # noqa: E731
+    by_key, info_key = step(jax.random.key(6), state, energy, config)
+    unit = unit_noise(jax.random.key(6), config.n_particles, state_dims(state.particles))
+    by_noise, info_noise = step(unit, state, energy, config)
+    for a, b in zip(
+        jax.tree_util.tree_leaves((by_key, info_key)),
+        jax.tree_util.tree_leaves((by_noise, info_noise)),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert float(info_key.best_energy) == float(by_key.best_energy)
+    assert int(info_key.seed_energies.shape[0]) == config.n_seeds
+    with pytest.raises(ValueError, match="noise of shape"):
+        step(unit[:-1], state, energy, config)

@@ -286,19 +286,28 @@ def _as_state(particle: VehicleState) -> VehicleState:
     )
 
 
-def init(key, initial_particle: VehicleState, energy: Energy, config: SMCConfig) -> SMCState:
-    """Population 0: n_p particles uniform in ``s_0^1 +- w_0`` (s_0^1 first if keep_seeds)."""
+def _noise(key_or_noise, n_particles: int, n_dims: int) -> jnp.ndarray:
+    """The (n_p, n_dims) unit noise of one population: drawn from a PRNG key, or given."""
+    if jnp.issubdtype(key_or_noise.dtype, jnp.floating):  # typed and uint32 keys are not
+        noise = jnp.asarray(key_or_noise, jnp.float32)
+        if noise.shape != (n_particles, n_dims):
+            raise ValueError(f"noise of shape {noise.shape}, expected {(n_particles, n_dims)}")
+        return noise
+    return unit_noise(key_or_noise, n_particles, n_dims)
+
+
+def init(
+    key_or_noise, initial_particle: VehicleState, energy: Energy, config: SMCConfig
+) -> SMCState:
+    """Population 0: n_p particles uniform in ``s_0^1 +- w_0`` (s_0^1 first if keep_seeds).
+
+    ``key_or_noise``: a PRNG key, or the population's (n_p, 3 + n_s) unit noise in [-1, 1]
+    (what :func:`run_smc` draws for all populations up front).
+    """
     initial_particle = _as_state(initial_particle)
     seeds = jax.tree_util.tree_map(lambda x: x[None], initial_particle)
-    return _init_from_noise(
-        unit_noise(key, config.n_particles, state_dims(seeds)), initial_particle, energy, config
-    )
-
-
-def _init_from_noise(unit, initial_particle, energy, config):
-    initial_particle = _as_state(initial_particle)
+    unit = _noise(key_or_noise, config.n_particles, state_dims(seeds))
     widths = interval_half_widths(config, initial_particle.shape.shape[-1], 0)
-    seeds = jax.tree_util.tree_map(lambda x: x[None], initial_particle)
     particles = offspring_from_noise(unit, seeds, widths, config.keep_seeds)
     state = SMCState(
         particles=particles,
@@ -313,13 +322,16 @@ def _init_from_noise(unit, initial_particle, energy, config):
     return _with_bests(state)
 
 
-def step(key, state: SMCState, energy: Energy, config: SMCConfig) -> SMCState:
-    """One resampling iteration j = ``state.iteration + 1`` (pure; one vmapped energy call)."""
-    unit = unit_noise(key, state.energies.shape[0], state_dims(state.particles))
-    return _step_from_noise(unit, state, energy, config)[0]
+def step(
+    key_or_noise, state: SMCState, energy: Energy, config: SMCConfig
+) -> tuple[SMCState, SMCTrace]:
+    """One resampling iteration j = ``state.iteration + 1``: ``(state, info)``, blackjax-style.
 
-
-def _step_from_noise(unit, state: SMCState, energy: Energy, config: SMCConfig):
+    Pure, one vmapped energy call, and the body of :func:`run_smc`'s ``lax.scan`` (the only
+    path of an iteration). ``key_or_noise`` as in :func:`init`. ``info`` is iteration j's
+    record (an :class:`SMCTrace` without the leading axis, which the scan adds).
+    """
+    unit = _noise(key_or_noise, state.energies.shape[0], state_dims(state.particles))
     if config.seed_separation > 0:
         seeds, seed_energies = separated_seeds(
             state.particles,
@@ -335,13 +347,16 @@ def _step_from_noise(unit, state: SMCState, energy: Energy, config: SMCConfig):
     iteration = state.iteration + 1
     widths = interval_half_widths(config, state.particles.shape.shape[-1], iteration)
     particles = offspring_from_noise(unit, seeds, widths, config.keep_seeds)
-    new_state = state._replace(
-        particles=particles,
-        energies=evaluate(energy, particles),
-        half_widths=widths,
-        iteration=iteration,
+    new = _with_bests(
+        state._replace(
+            particles=particles,
+            energies=evaluate(energy, particles),
+            half_widths=widths,
+            iteration=iteration,
+        )
     )
-    return _with_bests(new_state), seeds, seed_energies
+    info = SMCTrace(seeds, seed_energies, new.population_best_energy, new.best_energy, widths)
+    return new, info
 
 
 def run_smc(
@@ -362,16 +377,8 @@ def run_smc(
     n_dims = state_dims(jax.tree_util.tree_map(lambda x: x[None], initial_particle))
     keys = jax.random.split(key, config.n_iterations + 1)
     noise = jax.vmap(lambda k: unit_noise(k, config.n_particles, n_dims))(keys)
-    state = _init_from_noise(noise[0], initial_particle, energy, config)
-
-    def body(carry, unit):
-        new, seeds, seed_energies = _step_from_noise(unit, carry, energy, config)
-        trace = SMCTrace(
-            seeds, seed_energies, new.population_best_energy, new.best_energy, new.half_widths
-        )
-        return new, trace
-
-    return lax.scan(body, state, noise[1:])
+    state = init(noise[0], initial_particle, energy, config)
+    return lax.scan(lambda carry, unit: step(unit, carry, energy, config), state, noise[1:])
 
 
 def energy_evaluations(config: SMCConfig) -> int:
