@@ -124,3 +124,42 @@ def test_no_package_file_points_to_the_shared_design_notes():
     conventions = (ROOT / "docs" / "conventions.md").read_text(encoding="utf-8")
     for topic in ("Ground frame G", "Vehicle frame V", "Keypoint term", "Wireframe term"):
         assert topic in conventions, topic
+
+
+#: The flax.struct dataclasses the pytree rule of docs/conventions.md allows (input bundles with
+#: static fields or many keyword fields, and flax's training state).
+STRUCT_DATACLASSES = {
+    "vehrecon_jax.shape.model": {"ShapeModel"},
+    "vehrecon_jax.energy.observation": {"Observation"},
+    "vehrecon_jax.cnn.train": {"TrainState"},
+}
+
+
+def _decorator_names(node: ast.ClassDef) -> set[str]:
+    return {ast.unparse(d) for d in node.decorator_list}
+
+
+def test_pytrees_follow_the_one_rule():
+    structs, registered, mutable_configs = {}, [], []
+    for module, path in _modules().items():
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ClassDef):
+                decorators = _decorator_names(node)
+                if decorators & {"struct.dataclass", "flax.struct.dataclass"}:
+                    structs.setdefault(module, set()).add(node.name)
+                if module == "vehrecon_jax.config" and any(
+                    d.startswith("dataclasses.dataclass") for d in decorators
+                ):
+                    if "frozen=True" not in " ".join(decorators):
+                        mutable_configs.append(node.name)
+            if isinstance(node, ast.Attribute) and node.attr in {
+                "register_pytree_node",
+                "register_pytree_node_class",
+                "register_pytree_with_keys",
+                "register_dataclass",
+            }:
+                registered.append(module)
+    assert structs == STRUCT_DATACLASSES
+    assert registered == []
+    assert mutable_configs == []
