@@ -38,7 +38,7 @@ def _choice(name: str, value, choices) -> None:
 
 @dataclasses.dataclass(frozen=True)
 class StereoConfig:
-    """Dense matching (paper: ELAS; default here OpenCV SGBM, see docs/conventions.md) and triangulation.
+    """Dense matching (paper: ELAS; here SGBM by default, docs/conventions.md), triangulation.
 
     The SGBM defaults (pre-filter cap 15, uniqueness 15, speckle window 200) were chosen on KITTI
     2015 frame 000046 (docs/benchmarks.md, "Stereo", where the untuned OpenCV-style settings are

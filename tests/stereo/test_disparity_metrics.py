@@ -53,3 +53,33 @@ def test_errors():
         d1_error(np.ones((2, 2)), np.ones((2, 3)))
     with pytest.raises(InputError, match="no valid pixel"):
         d1_error(np.ones((2, 2)), np.zeros((2, 2)))
+
+
+def test_vehicle_disparity_errors_by_hand():
+    from vehrecon_jax.stereo.disparity_metrics import disparity_sigma_px, vehicle_disparity_errors
+
+    truth = np.full((4, 6), 10.0)
+    estimate = truth.copy()
+    instances = np.zeros((4, 6), dtype=np.uint8)
+    instances[:, :2] = 1  # 8 pixels, estimate 0.5 too small
+    estimate[:, :2] -= 0.5
+    instances[:, 2:4] = 2  # 8 pixels, one of them invalid in the estimate, the rest +1
+    estimate[:, 2:4] += 1.0
+    estimate[0, 2] = np.nan
+    estimate[:, 4:] = 99.0  # background: never counted
+    result = vehicle_disparity_errors(estimate, truth, instances, min_pixels=7)
+    assert result.errors.shape == (15,)
+    np.testing.assert_allclose(np.sort(result.errors), [-0.5] * 8 + [1.0] * 7)
+    np.testing.assert_allclose(result.vehicle_bias, [-0.5, 1.0])
+    np.testing.assert_allclose(result.vehicle_disparity, [10.0, 10.0])
+    # vehicle 2 has 7 valid pixels: below min_pixels=8 it has no bias of its own
+    assert vehicle_disparity_errors(estimate, truth, instances, min_pixels=8).vehicle_bias.size == 1
+    # 68.27 % of |e|: 8 of 15 values are 0.5, so the percentile lies among the 1.0s
+    assert disparity_sigma_px(result.errors) == pytest.approx(1.0)
+    assert disparity_sigma_px(np.array([0.1, -0.2, 0.3, -0.4])) == pytest.approx(
+        np.percentile([0.1, 0.2, 0.3, 0.4], 68.27)
+    )
+    with pytest.raises(InputError, match="differs"):
+        vehicle_disparity_errors(estimate, truth, instances[:, :5])
+    with pytest.raises(InputError, match="no vehicle pixel"):
+        disparity_sigma_px(np.zeros(0))

@@ -6,8 +6,8 @@
   the flip augmentation then only has to move coordinates).
 - Wireframe map of side w: ``exp(-d(p)^2 / (2 s_w^2))`` with ``d`` the distance of pixel p to the
   nearest *visible* part of an edge of that side (the same closed form as the blurred wireframe
-  image of the wireframe likelihood, docs/conventions.md), built once per crop by drawing the visible edge
-  pieces and a distance transform.
+  image of the wireframe likelihood, docs/conventions.md), built once per crop by drawing the
+  visible edge pieces and a distance transform.
 
 ``s`` and ``s_w`` are in output pixels (``CNNConfig.keypoint_sigma`` / ``wireframe_sigma`` times
 the crop size).

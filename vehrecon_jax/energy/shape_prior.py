@@ -1,14 +1,15 @@
 """Shape priors: the subcategory-aware one (paper Eq. ShapePrior) and the mean-shape one
 (paper Eq. ShapePriorUninformed, used by the Base and Base+K+W variants).
 
-With ``gamma`` in standard deviations (``M(gamma) = m + sum_s gamma_s sigma_s e_s``, docs/conventions.md)
-the priors read
+With ``gamma`` in standard deviations (``M(gamma) = m + sum_s gamma_s sigma_s e_s``;
+docs/conventions.md) the priors read
 
 ``E_S  = (1/n_s) sum_tau Pi_T^tau sum_s (gamma_s - gamma_s^tau)^2 / 2``,
 ``E_S0 = (1/n_s) sum_s gamma_s^2 / 2``.
 
 The printed equations divide by ``sigma_s^2`` (and ``(2 sigma_s)^2``) once more, which would
-scale the already standardised coefficients twice; we follow the consistent form (docs/conventions.md).
+scale the already standardised coefficients twice; we follow the consistent form
+(docs/conventions.md).
 ``E_S0`` is ``E_S`` for a type distribution concentrated on a mode at the mean shape. Because
 ``sum_tau Pi^tau = 1``, ``E_S`` is minimal at the probability-weighted mode
 ``sum_tau Pi^tau gamma^tau``.

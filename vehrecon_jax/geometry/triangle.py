@@ -36,10 +36,10 @@ Two forms of the same distance:
   test disabled.
 
 The scan over faces carries a running minimum, which needs O(P) memory instead of the O(P F) of
-a broadcast (measured 59 particles/s for the broadcast, docs/conventions.md); every operation is written
-coordinate by coordinate so that XLA vectorises it over the points. The minimum over faces is
-piecewise the distance to one face, so the derivative of :func:`point_mesh_distance_sq` re-
-evaluates only the nearest face, which gives the gradient of the minimum.
+a broadcast (measured 59 particles/s for the broadcast, docs/conventions.md); every operation is
+written coordinate by coordinate so that XLA vectorises it over the points. The minimum over faces
+is piecewise the distance to one face, so the derivative of :func:`point_mesh_distance_sq`
+re-evaluates only the nearest face, which gives the gradient of the minimum.
 """
 
 from __future__ import annotations

@@ -85,3 +85,63 @@ def d1_error(estimate: np.ndarray, ground_truth: np.ndarray) -> DisparityScore:
         density=100.0 * float(valid.sum()) / n_truth,
         mean_abs_error_px=mae,
     )
+
+
+class VehicleDisparityErrors(NamedTuple):
+    """Signed disparity errors (estimate - truth, pixels) on the pixels of vehicles.
+
+    Attributes:
+      errors: (N,) every vehicle pixel valid in both maps, all vehicles pooled.
+      vehicle_bias: (V,) the median error of each vehicle with at least ``min_pixels`` pixels.
+      vehicle_disparity: (V,) the median true disparity of each of those vehicles.
+    """
+
+    errors: np.ndarray
+    vehicle_bias: np.ndarray
+    vehicle_disparity: np.ndarray
+
+
+def vehicle_disparity_errors(
+    estimate: np.ndarray, ground_truth: np.ndarray, instances: np.ndarray, min_pixels: int = 50
+) -> VehicleDisparityErrors:
+    """Errors of ``estimate`` on the vehicle pixels of ``instances`` ((H, W) ids, 0 = none).
+
+    What the 3D likelihood's ``sigma_disp`` stands for (paper, "3D likelihood": the disparity
+    uncertainty of a point), measured where the term uses points: on vehicles.
+
+    Raises:
+      InputError: the three maps differ in shape.
+    """
+    estimate = np.asarray(estimate, dtype=np.float64)
+    ground_truth = np.asarray(ground_truth, dtype=np.float64)
+    instances = np.asarray(instances)
+    for name, array in (("ground truth", ground_truth), ("instances", instances)):
+        if array.shape != estimate.shape:
+            raise InputError(
+                name, f"shape {array.shape} differs from the estimate's {estimate.shape}"
+            )
+    both = _valid(estimate) & _valid(ground_truth)
+    errors, bias, disparity = [], [], []
+    for vehicle in np.unique(instances[instances > 0]):
+        pixels = both & (instances == vehicle)
+        error = estimate[pixels] - ground_truth[pixels]
+        errors.append(error)
+        if error.size >= min_pixels:
+            bias.append(float(np.median(error)))
+            disparity.append(float(np.median(ground_truth[pixels])))
+    pooled = np.concatenate(errors) if errors else np.zeros(0)
+    return VehicleDisparityErrors(pooled, np.array(bias), np.array(disparity))
+
+
+def disparity_sigma_px(errors: np.ndarray) -> float:
+    """``sigma_disp`` from pooled signed errors: the 68.27th percentile of ``|error|`` (what one
+    standard deviation covers under a Gaussian, without letting the matcher's gross outliers set
+    the scale as an RMS would).
+
+    Raises:
+      InputError: no error given.
+    """
+    errors = np.asarray(errors, dtype=np.float64)
+    if errors.size == 0:
+        raise InputError("disparity errors", "no vehicle pixel valid in both maps")
+    return float(np.percentile(np.abs(errors), 68.27))
