@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from tests.experiments.scripts import load_script
-from vehrecon_jax import cli
+from vehrecon_jax import cli, variants
 from vehrecon_jax.benchmark import suite
 from vehrecon_jax.commands.reconstruct import resolve_config
 from vehrecon_jax.config import (
@@ -23,7 +23,7 @@ from vehrecon_jax.config import (
     load_config,
     smc_for_variant,
 )
-from vehrecon_jax.energy.total import VARIANT_TERMS, active_terms
+from vehrecon_jax.energy.total import TERMS, VARIANT_TERMS, active_terms
 from vehrecon_jax.pipeline import energy_config_for
 
 CONFIGS = Path(__file__).resolve().parents[1] / "experiments" / "configs"
@@ -35,6 +35,12 @@ def ablation():
 
 
 def test_every_table_names_the_same_variants(ablation):
+    # one table: the config, the energy and the pipeline read vehrecon_jax.variants
+    assert VARIANTS is variants.VARIANTS and VARIANT_TERMS is variants.VARIANT_TERMS
+    assert tuple(TERMS) == variants.ENERGY_TERMS  # a function for every term name
+    assert set(variants.CNN_TERMS) <= set(variants.ENERGY_TERMS)
+    for terms in VARIANT_TERMS.values():
+        assert set(terms) <= set(variants.ENERGY_TERMS)
     assert tuple(VARIANT_TERMS) == VARIANTS
     assert tuple(ablation.VARIANT_TITLES) == VARIANTS
     assert suite.BenchSettings().variants == VARIANTS

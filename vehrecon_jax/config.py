@@ -5,8 +5,11 @@ paper's parameters). Unknown keys and wrongly typed values raise
 :class:`~vehrecon_jax.errors.InputError` naming the file and the dotted key, e.g.
 ``full.toml: [smc].n_particles: expected int, got str 'many'``.
 
-Configs are hashable, so they can be static arguments of jitted functions.
-Each stage receives only its own section; no stage module imports this one.
+Configs are hashable, so they can be static arguments of jitted functions. Stages are written
+against their own section (e.g. a matcher takes a ``StereoConfig``) and import this module for its
+type and defaults; only the pipeline, the command line and the benchmark read a whole
+:class:`Config`. The variants and their terms are not defined here but in
+:mod:`vehrecon_jax.variants`.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from vehrecon_jax.errors import InputError
+from vehrecon_jax.variants import ENERGY_TERMS, REFINING_VARIANTS, VARIANTS
 
 #: The CNN weights shipped in the package (``[cnn] weights = "shipped"``), trained on scene
 #: crops of the learning part of the CAD split and of template vehicles
@@ -113,10 +117,6 @@ class ShapeConfig:
 
     def __post_init__(self):
         _positive("n_components", self.n_components)
-
-
-#: Energy term names accepted by ``EnergyConfig.terms`` (see vehrecon_jax/energy/total.py).
-ENERGY_TERMS = ("3d", "keypoint", "wireframe", "position", "orientation", "shape", "shape_mean")
 
 
 #: The relative weights of the energy terms, the fields ``--energy-weights`` may set.
@@ -365,12 +365,6 @@ class DetectConfig:
             raise ValueError("need 0 < min_length_m < max_length_m")
         _positive("bev_cell_m", self.bev_cell_m)
         _positive("max_depth_m", self.max_depth_m)
-
-
-#: Ablation variants of the paper's "Test setup", plus gradient refinement.
-VARIANTS = ("base", "base_s", "base_s_p_o", "base_k_w", "full", "full_refine")
-#: Variants whose sampler adds gradient refinement of its final seeds (beyond the paper).
-REFINING_VARIANTS = ("full_refine",)
 
 
 def smc_for_variant(smc: SMCConfig, variant: str) -> SMCConfig:

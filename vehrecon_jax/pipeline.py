@@ -48,6 +48,7 @@ from vehrecon_jax.stereo.vehicle_points import (
     VehicleObservation,
     extract_vehicle_points,
 )
+from vehrecon_jax.variants import CNN_TERMS
 
 log = logging.getLogger(__name__)
 
@@ -56,9 +57,6 @@ DEFAULT_CONFIG = Config()  # frozen, so one shared default is safe
 #: Free-space window of the position prior, in cells (48 x 0.25 m = 12 m around the vehicle).
 FREESPACE_WINDOW_CELLS = 48
 
-#: Terms that read the CNN's outputs; without a CNN they are switched off (an orientation prior on
-#: a uniform viewpoint distribution would pull every car towards the arbitrary first bin).
-CNN_TERMS = ("keypoint", "wireframe", "orientation")
 
 #: KITTI class written for each model type when the type distribution is informative.
 KITTI_CLASS_OF_TYPE = {"van": "Van", "truck": "Truck"}

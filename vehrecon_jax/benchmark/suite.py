@@ -47,6 +47,7 @@ from vehrecon_jax.energy.point_to_mesh import point_to_mesh_huber
 from vehrecon_jax.geometry.ground import camera_to_vehicle
 from vehrecon_jax.geometry.triangle import nearest_faces, triangle_frames
 from vehrecon_jax.shape.model import synthesize
+from vehrecon_jax.variants import VARIANT_TERMS, VARIANTS
 
 #: Schema version of the JSON; bump when a key changes meaning.
 SCHEMA = 1
@@ -77,7 +78,7 @@ class BenchSettings:
     window: int = 48
     repeats: int = 5
     terms: tuple[str, ...] = tuple(total.TERMS)
-    variants: tuple[str, ...] = tuple(total.VARIANT_TERMS)
+    variants: tuple[str, ...] = VARIANTS
     smc: SMCConfig = SMCConfig()
     smc_repeats: int = 3
     smc_budget_s: float = 30.0  # per variant: fewer timed sampler runs when they are slow
@@ -196,7 +197,7 @@ def bench_variant_energies(workload, settings: BenchSettings) -> dict:
         timing = time_jitted(fn, workload.particles, workload.obs, repeats=settings.repeats)
         values = timing.output
         out[name] = _throughput(timing, settings.n_particles)
-        out[name]["terms"] = list(total.VARIANT_TERMS[name])
+        out[name]["terms"] = list(VARIANT_TERMS[name])
         out[name]["finite"] = _finite(values)
         _log(
             f"variant {name:12s} {out[name]['particles_per_s']:10.0f} particles/s, "

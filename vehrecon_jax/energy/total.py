@@ -31,6 +31,7 @@ from vehrecon_jax.energy.viewpoint import viewpoint_prior
 from vehrecon_jax.energy.wireframe import wireframe_bhattacharyya
 from vehrecon_jax.shape.model import ShapeModel
 from vehrecon_jax.state import VehicleState
+from vehrecon_jax.variants import VARIANT_TERMS  # the variants' table (read, not defined, here)
 
 #: Every term, by the name used in configs and reports.
 TERMS = {
@@ -41,16 +42,6 @@ TERMS = {
     "orientation": viewpoint_prior,
     "shape": shape_prior,
     "shape_mean": shape_prior_mean,
-}
-
-#: Terms of each variant (paper, "Test setup").
-VARIANT_TERMS = {
-    "base": ("3d", "shape_mean"),
-    "base_s": ("3d", "shape"),
-    "base_s_p_o": ("3d", "shape", "position", "orientation"),
-    "base_k_w": ("3d", "keypoint", "wireframe", "shape_mean"),
-    "full": ("3d", "keypoint", "wireframe", "position", "orientation", "shape"),
-    "full_refine": ("3d", "keypoint", "wireframe", "position", "orientation", "shape"),
 }
 
 #: The config field of each term's weight.
