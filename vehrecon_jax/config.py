@@ -96,6 +96,9 @@ class SceneConfig:
     grid_lateral_m: float = 30.0  # along y_G, to each side
     max_vehicle_points: int = 2000  # points per vehicle kept for E_3D (subsampled)
     vehicle_cluster_cell_m: float = 0.3  # bird's-eye connectivity used to drop leaking points
+    # Beyond the paper: the position prior's grid leaves out the ground seen under the detected
+    # vehicles (it is free space only to the matcher); false: the layout's grid as it is.
+    clear_under_vehicles: bool = True
     seed: int = 0  # RANSAC sampling
 
     def __post_init__(self):
@@ -183,6 +186,9 @@ class SMCConfig:
     # particle, so the front/back-turned hypothesis stays alive to the last population and
     # the energy, not the first populations' luck, picks between them. Needs an even n_seeds.
     front_back_seeds: bool = False
+    # Beyond the paper: compare each result with itself turned by 180 degrees and keep the
+    # lower energy (the turned state is checked, not sampled); false: the sampler's result.
+    front_back_check: bool = True
     # Optional gradient refinement of the final seeds (beyond the paper; off by default).
     refine: bool = False
     refine_method: str = "adam"  # "adam" | "lbfgs" (both from optax)

@@ -77,7 +77,7 @@ class VehicleEstimate:
       keypoints_v: (K, 3) keypoints of M(gamma) in the vehicle frame V.
       label: the KITTI label row of the estimate (camera-0 frame, as KITTI).
       turned: the sampler's result turned by 180 degrees had the lower energy and was taken
-        instead (``Reconstructor.front_back_check``).
+        instead (``[smc] front_back_check``).
     """
 
     detection: Detection
@@ -128,7 +128,7 @@ class FrameResult:
     ``skipped`` lists (detection index, reason) for detections that could not be fitted (no
     stereo points, ...); ``timings`` holds seconds per stage. ``layout.free_space`` is the grid
     the position prior read: without the ground seen under the detected vehicles when
-    ``Reconstructor.clear_under_vehicles`` (the detector ran on the full grid).
+    ``[scene] clear_under_vehicles`` (the detector ran on the full grid).
     """
 
     layout: SceneLayout
@@ -218,11 +218,10 @@ class Reconstructor:
       cnn: a CNN predictor with ``predict(left, right, boxes_l, boxes_r, heatmap_size)``, or None
         for no CNN: then the CNN's observations are uninformative (zero heatmaps, uniform
         viewpoint and type distributions), which makes the CNN terms constant.
-      clear_under_vehicles: leave the ground points seen under the detected vehicles out of the
-        free-space grid of the position prior (:meth:`free_space_for_prior`); False: the grid
-        of the scene layout as it is (the paper's rule, for comparison).
-      front_back_check: compare each result with itself turned by 180 degrees and keep the
-        lower energy (:meth:`_turn_if_lower`); False: the sampler's result as it is.
+
+    Two steps beyond the paper are config switches, so ``config.toml`` records them:
+    ``[scene] clear_under_vehicles`` (:meth:`free_space_for_prior`) and ``[smc]
+    front_back_check`` (:meth:`_turn_if_lower`).
     """
 
     def __init__(
@@ -230,8 +229,6 @@ class Reconstructor:
         config: Config = DEFAULT_CONFIG,
         model: ShapeModel | None = None,
         cnn=None,
-        clear_under_vehicles: bool = True,
-        front_back_check: bool = True,
     ):
         if model is None:
             from vehrecon_jax.shape import load_shape_model_from_config
@@ -254,8 +251,6 @@ class Reconstructor:
             if unknown:
                 log.info("CNN knows no %s: those types get type probability 0", unknown)
         self.cnn = cnn
-        self.clear_under_vehicles = clear_under_vehicles
-        self.front_back_check = front_back_check
         self.energy_config = energy_config_for(config.energy, has_cnn=cnn is not None)
         self.energy_fn = make_energy_fn(model, self.energy_config)
         energy_config = self.energy_config
@@ -442,7 +437,7 @@ class Reconstructor:
             )
         detections = list(detections)
         kept, stereo_obs, skipped = self.vehicle_points(layout, detections, image_shape)
-        if self.clear_under_vehicles and kept:
+        if self.config.scene.clear_under_vehicles and kept:
             layout = self.free_space_for_prior(layout, [detections[i] for i in kept], image_shape)
         timings["detection_s"] = time.perf_counter() - started
 
@@ -481,7 +476,7 @@ class Reconstructor:
             result = jax.device_get(result)
             terms = self._per_vehicle_terms(result.estimate, observations)
             turned = [False] * len(observations)
-            if self.front_back_check:
+            if self.config.smc.front_back_check:
                 result, terms, turned = self._turn_if_lower(result, terms, observations)
             estimates = self._estimates(
                 result, terms, [detections[i] for i in kept], observations, layout, rig, image_shape
