@@ -25,7 +25,7 @@ import numpy as np
 from vehrecon_jax.config import Config, EnergyConfig
 from vehrecon_jax.data.kitti import Calibration, Label
 from vehrecon_jax.detect.detection import Detection
-from vehrecon_jax.detect.under_vehicle import grid_without, ground_under_vehicles
+from vehrecon_jax.detect.under_vehicle import ground_under_vehicles
 from vehrecon_jax.energy.heatmap import pad_heatmaps
 from vehrecon_jax.energy.observation import Observation, freespace_window, make_observation
 from vehrecon_jax.energy.total import active_terms, energy_terms, make_energy_fn, weight
@@ -42,6 +42,7 @@ from vehrecon_jax.inference.batching import (
 from vehrecon_jax.inference.initialisation import initial_particle
 from vehrecon_jax.shape.model import ShapeModel, synthesize
 from vehrecon_jax.state import VehicleState
+from vehrecon_jax.stereo.freespace import grid_without
 from vehrecon_jax.stereo.scene_layout import SceneLayout, scene_layout, scene_layout_from_disparity
 from vehrecon_jax.stereo.vehicle_points import (
     NoVehiclePoints,
@@ -330,7 +331,12 @@ class Reconstructor:
         if removed.size == 0:
             return layout
         grid = grid_without(
-            layout.cloud, layout.ground.labels, layout.frame, removed, self.config.scene
+            layout.free_space,
+            layout.cloud.points,
+            layout.ground.labels,
+            layout.frame,
+            removed,
+            self.config.scene,
         )
         return layout._replace(free_space=grid)
 

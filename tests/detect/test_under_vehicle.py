@@ -8,7 +8,8 @@ import numpy as np
 from tests.stereo.synthetic_scene import CAMERA_HEIGHT, RIG, SHAPE, Box, render
 from vehrecon_jax.config import SceneConfig
 from vehrecon_jax.detect.detection import Detection, mask_box
-from vehrecon_jax.detect.under_vehicle import grid_without, ground_under_vehicles
+from vehrecon_jax.detect.under_vehicle import ground_under_vehicles
+from vehrecon_jax.stereo.freespace import grid_without
 from vehrecon_jax.stereo.ground_plane import GROUND
 from vehrecon_jax.stereo.scene_layout import scene_layout_from_disparity
 
@@ -25,6 +26,17 @@ def _scene():
     contact_row = RIG.cy + RIG.fy * CAMERA_HEIGHT / BODY.z[0]  # near edge meets the road
     detection = Detection(box=(x1, y1, x2, min(contact_row, SHAPE[0] - 1)), mask=mask)
     return layout, detection
+
+
+def _without(layout, removed):
+    return grid_without(
+        layout.free_space,
+        layout.cloud.points,
+        layout.ground.labels,
+        layout.frame,
+        removed,
+        SceneConfig(),
+    )
 
 
 def _footprint_cells(grid, margin: float):
@@ -44,7 +56,7 @@ def test_ground_under_the_body_is_removed_and_its_cells_are_no_longer_free():
         layout.cloud, layout.ground.labels, [detection], SHAPE, tolerance_px=1.0
     )
     assert removed.size > 0 and np.all(layout.ground.labels[removed] == GROUND)
-    grid = grid_without(layout.cloud, layout.ground.labels, layout.frame, removed, SceneConfig())
+    grid = _without(layout, removed)
     assert grid.rho[cells].max() == 0.0  # unknown now: no penalty for the position prior
     # every removed point lies behind the body's near face
     assert np.all(layout.cloud.points[removed, 2] > BODY.z[0] - 0.5)
@@ -55,7 +67,7 @@ def test_ground_in_front_and_outside_the_box_is_kept():
     removed = ground_under_vehicles(
         layout.cloud, layout.ground.labels, [detection], SHAPE, tolerance_px=1.0
     )
-    grid = grid_without(layout.cloud, layout.ground.labels, layout.frame, removed, SceneConfig())
+    grid = _without(layout, removed)
     xs, ys = grid.cell_centers()
     front = np.ix_((xs > 8.0) & (xs < BODY.z[0] - 0.6), (ys > -2.0) & (ys < 1.8))
     np.testing.assert_array_equal(grid.rho[front], layout.free_space.rho[front])
@@ -68,7 +80,7 @@ def test_no_detection_no_change():
     layout, _ = _scene()
     removed = ground_under_vehicles(layout.cloud, layout.ground.labels, [], SHAPE)
     assert removed.size == 0
-    grid = grid_without(layout.cloud, layout.ground.labels, layout.frame, removed, SceneConfig())
+    grid = _without(layout, removed)
     np.testing.assert_array_equal(grid.rho, layout.free_space.rho)
     np.testing.assert_array_equal(grid.n_ground, layout.free_space.n_ground)
 

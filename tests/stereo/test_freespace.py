@@ -10,7 +10,11 @@ from hypothesis.extra import numpy as hnp
 
 from vehrecon_jax.config import SceneConfig
 from vehrecon_jax.geometry.ground import GroundFrame
-from vehrecon_jax.stereo.freespace import build_free_space_grid, free_space_from_counts
+from vehrecon_jax.stereo.freespace import (
+    build_free_space_grid,
+    free_space_from_counts,
+    grid_without,
+)
 from vehrecon_jax.stereo.ground_plane import GROUND, IGNORED, OBJECT
 
 
@@ -82,3 +86,24 @@ def test_counts_add_up_and_rho_is_a_probability(points, labels):
     assert np.all((grid.rho >= 0) & (grid.rho <= 1))
     np.testing.assert_array_equal(grid.known, grid.n_ground + grid.n_object > 0)
     assert np.all(grid.rho[~grid.known] == 0)
+
+
+@given(seed=st.integers(0, 2**31 - 1), n_removed=st.integers(0, 60))
+def test_grid_without_equals_the_grid_rebuilt_without_those_points(seed, n_removed):
+    """Taking points out of the counts gives the grid built from the remaining points (the
+    other way of computing it: relabel them IGNORED and bin everything again)."""
+    rng = np.random.default_rng(seed)
+    frame = GroundFrame.level(1.65)
+    config = SceneConfig(cell_size_m=0.5, grid_range_m=10.0, grid_lateral_m=5.0)
+    points = np.column_stack(
+        [rng.uniform(-6, 6, 200), rng.uniform(0.5, 1.7, 200), rng.uniform(-1, 12, 200)]
+    )
+    labels = rng.choice([GROUND, OBJECT, IGNORED], size=200)
+    grid = build_free_space_grid(points, labels, frame, config)
+    removed = rng.choice(200, size=n_removed, replace=True)  # repeats count once
+    relabelled = labels.copy()
+    relabelled[removed] = IGNORED
+    rebuilt = build_free_space_grid(points, relabelled, frame, config)
+    got = grid_without(grid, points, labels, frame, removed, config)
+    for field in ("rho", "known", "n_ground", "n_object", "origin", "cell_size"):
+        np.testing.assert_array_equal(getattr(got, field), getattr(rebuilt, field), err_msg=field)

@@ -15,8 +15,9 @@ surface in its own image column: inside the detection's box, at a disparity not 
 that of the vehicle's nearest points in the column. Such a point only proves that the space
 just above the road is free, which any vehicle with ground clearance leaves free, so it is
 removed from the counts of the grid the position prior reads (:func:`ground_under_vehicles`,
-:func:`grid_without`). Ground in front of the vehicle (nearer than its surface in the column)
-and ground outside the box are kept, as is every object point.
+:func:`vehrecon_jax.stereo.freespace.grid_without`, which subtracts their counts from the grid
+the layout built, so the frame's grid is binned once). Ground in front of the vehicle (nearer
+than its surface in the column) and ground outside the box are kept, as is every object point.
 """
 
 from __future__ import annotations
@@ -25,11 +26,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from vehrecon_jax.config import SceneConfig
 from vehrecon_jax.detect.detection import Detection
-from vehrecon_jax.geometry.ground import GroundFrame
-from vehrecon_jax.stereo.freespace import FreeSpaceGrid, build_free_space_grid
-from vehrecon_jax.stereo.ground_plane import GROUND, IGNORED, OBJECT
+from vehrecon_jax.stereo.ground_plane import GROUND, OBJECT
 from vehrecon_jax.stereo.pointcloud import PointCloud
 
 #: Half-width (px) of the column band whose vehicle points give a column's near disparity.
@@ -111,16 +109,3 @@ def ground_under_vehicles(
         for d in detections
     ]
     return np.unique(np.concatenate(found)) if found else np.zeros(0, dtype=np.int64)
-
-
-def grid_without(
-    cloud: PointCloud,
-    labels: np.ndarray,
-    frame: GroundFrame,
-    removed: np.ndarray,
-    config: SceneConfig,
-) -> FreeSpaceGrid:
-    """The free-space grid of the frame with the points ``removed`` left out of the counts."""
-    labels = np.array(labels, copy=True)
-    labels[np.asarray(removed, dtype=np.int64)] = IGNORED
-    return build_free_space_grid(cloud.points, labels, frame, config)

@@ -89,6 +89,25 @@ def free_space_from_counts(
     )
 
 
+def grid_geometry(config: SceneConfig = DEFAULT_SCENE) -> tuple[np.ndarray, float, tuple[int, int]]:
+    """The grid's float64 origin (corner of cell (0, 0) in G), cell size and (NX, NY) shape."""
+    l = config.cell_size_m
+    nx = int(np.ceil(config.grid_range_m / l))
+    ny = int(np.ceil(2 * config.grid_lateral_m / l))
+    return np.array([0.0, -ny * l / 2]), l, (nx, ny)
+
+
+def cell_counts(points_c: np.ndarray, frame: GroundFrame, config: SceneConfig = DEFAULT_SCENE):
+    """(NX, NY) int64 number of ``points_c`` (N, 3, in C) per cell of the grid of ``config``;
+    points outside the grid are not counted."""
+    origin, l, (nx, ny) = grid_geometry(config)
+    xy = frame.to_ground(np.asarray(points_c, dtype=np.float64).reshape(-1, 3))[:, :2]
+    cell = np.floor((xy - origin) / l).astype(np.int64)
+    inside = (cell[:, 0] >= 0) & (cell[:, 0] < nx) & (cell[:, 1] >= 0) & (cell[:, 1] < ny)
+    flat = cell[inside, 0] * ny + cell[inside, 1]
+    return np.bincount(flat, minlength=nx * ny).reshape(nx, ny)
+
+
 def build_free_space_grid(
     points_c: np.ndarray,
     labels: np.ndarray,
@@ -106,15 +125,30 @@ def build_free_space_grid(
     """
     points_c = np.asarray(points_c, dtype=np.float64)
     labels = np.asarray(labels)
-    l = config.cell_size_m
-    nx = int(np.ceil(config.grid_range_m / l))
-    ny = int(np.ceil(2 * config.grid_lateral_m / l))
-    origin = np.array([0.0, -ny * l / 2])
-    counts = []
-    for label in (GROUND, OBJECT):
-        xy = frame.to_ground(points_c[labels == label])[:, :2]
-        cell = np.floor((xy - origin) / l).astype(np.int64)
-        inside = (cell[:, 0] >= 0) & (cell[:, 0] < nx) & (cell[:, 1] >= 0) & (cell[:, 1] < ny)
-        flat = cell[inside, 0] * ny + cell[inside, 1]
-        counts.append(np.bincount(flat, minlength=nx * ny).reshape(nx, ny))
-    return free_space_from_counts(counts[0], counts[1], origin, l)
+    origin, l, _ = grid_geometry(config)
+    n_ground, n_object = (
+        cell_counts(points_c[labels == label], frame, config) for label in (GROUND, OBJECT)
+    )
+    return free_space_from_counts(n_ground, n_object, origin, l)
+
+
+def grid_without(
+    grid: FreeSpaceGrid,
+    points_c: np.ndarray,
+    labels: np.ndarray,
+    frame: GroundFrame,
+    removed: np.ndarray,
+    config: SceneConfig = DEFAULT_SCENE,
+) -> FreeSpaceGrid:
+    """``grid`` (built by :func:`build_free_space_grid` from ``points_c`` and ``labels``) with the
+    points ``removed`` (indices) taken out of its counts: the grid those points' absence would
+    give, without binning the other points again."""
+    points_c = np.asarray(points_c, dtype=np.float64)
+    labels = np.asarray(labels)
+    removed = np.unique(np.asarray(removed, dtype=np.int64))
+    origin, l, _ = grid_geometry(config)
+    n_ground, n_object = (
+        counts - cell_counts(points_c[removed[labels[removed] == label]], frame, config)
+        for counts, label in ((grid.n_ground, GROUND), (grid.n_object, OBJECT))
+    )
+    return free_space_from_counts(n_ground, n_object, origin, l)
