@@ -60,3 +60,24 @@ def test_long_schedule_file_is_the_package_constant_and_keeps_the_budget():
     assert config.smc == dataclasses.replace(default.smc, **LONG_SCHEDULE)
     assert energy_evaluations(config.smc) <= energy_evaluations(SMCConfig())
     assert config.smc.n_iterations > SMCConfig().n_iterations
+
+
+def test_calibrated_disparity_sigma_is_the_measured_value_and_nothing_else():
+    """experiments/configs/calibration/sigma_disparity_rendered.toml sets only the 3D likelihood's
+    sigma_disp, to the value experiments/disparity_noise.py measured on the learning scenes."""
+    import json
+
+    config = load_config(CONFIGS / "calibration" / "sigma_disparity_rendered.toml")
+    default = Config()
+    assert dataclasses.replace(config, stereo=default.stereo) == default
+    assert config.stereo == dataclasses.replace(
+        default.stereo, sigma_disparity_px=config.stereo.sigma_disparity_px
+    )
+    measured = json.loads(
+        (CONFIGS.parents[1] / "docs" / "stereo" / "disparity_noise_learning.json").read_text()
+    )
+    # the file carries two decimals of the value the JSON rounds to three
+    assert config.stereo.sigma_disparity_px == pytest.approx(
+        measured["sigma_disparity_px"], abs=0.0051
+    )
+    assert "learn" in measured["root"]  # measured on the learning scenes, not the benchmark
