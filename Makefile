@@ -22,8 +22,9 @@ $(STAMP): pyproject.toml constraints.txt
 demo: $(STAMP)
 	$(BIN)/vehrecon demo --out demo_out
 
-# Two test processes, one file each at a time (files share session fixtures): 17.6 -> 14.7 min
-# on this 2-core machine on 2026-12-21 (25 % steal time that day).
+# Two test processes, one file each at a time (files share session fixtures). Fresh clone on this
+# 2-core machine, 2026-12-21: 17.6 -> 14.7 min under 25 % steal time in the morning; quiet in
+# the afternoon, pytest 9.5-10.7 min, make test with the set-up 10.3-11.5 min.
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -p no:cacheprovider -n 2 --dist loadfile tests; rc=$$?; \
 	  if [ $$rc -eq 5 ]; then echo "no tests collected"; exit 0; fi; exit $$rc

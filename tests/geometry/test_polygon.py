@@ -56,10 +56,13 @@ def test_cell_overlap_matches_reference_clipping(seed):
 @given(seeds)
 def test_grid_overlaps_match_per_cell_clipping_and_tile_the_area(seed):
     rng = np.random.default_rng(seed)
+    # centre in [2.5, 4]^2 and half-diagonal <= sqrt(2^2 + 1^2) < 2.24: inside the grid for
+    # every seed (a centre from [2, 4] let a corner leave it: seed 1761 failed the area check)
     rect = rectangle(
-        rng.uniform(2, 4, 2), rng.uniform(0.5, 4), rng.uniform(0.3, 2), rng.uniform(-4, 4)
+        rng.uniform(2.5, 4, 2), rng.uniform(0.5, 4), rng.uniform(0.3, 2), rng.uniform(-4, 4)
     )
     origin, cell, shape = np.array([0.2, -0.1]), 0.37, (18, 20)
+    assert np.all(rect >= origin) and np.all(rect <= origin + cell * np.array(shape))
     with jax.enable_x64(True):
         grid = np.asarray(grid_overlaps_jit(jnp.asarray(rect), jnp.asarray(origin), cell, shape))
     expected = np.array(
