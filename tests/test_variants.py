@@ -81,6 +81,8 @@ def test_refinement_follows_the_variant_however_the_config_is_built(variant, tmp
     }
     for how, config in built.items():
         assert config.smc.refine is refines, how
-    assert suite._smc_config(SMCConfig(), variant).refine is refines
+    # the benchmark times each variant's sampler through the same rule
+    assert suite.smc_for_variant is smc_for_variant
+    assert suite.smc_for_variant(SMCConfig(), variant).refine is refines
     # refinement asked for explicitly stays on for every variant
     assert smc_for_variant(SMCConfig(refine=True), variant).refine is True

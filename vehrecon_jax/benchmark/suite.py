@@ -223,11 +223,6 @@ class EnergyFns:
         return self._fns[variant]
 
 
-def _smc_config(base: SMCConfig, variant: str) -> SMCConfig:
-    """``base`` as ``variant`` runs it (refinement on for ``full_refine``)."""
-    return smc_for_variant(base, variant)
-
-
 def _infer(workloads, energy_fn, config: SMCConfig, key):
     from vehrecon_jax.inference.batching import (
         OBSERVATION_PAD_VALUES,
@@ -291,13 +286,14 @@ def bench_smc(workload, settings: BenchSettings, energy_fns: EnergyFns) -> dict:
     out = {}
     for name in settings.variants:
         energy_fn = energy_fns(name)
-        out[name] = _time_smc(vehicle, energy_fn, _smc_config(settings.smc, name), key, settings)
+        smc = smc_for_variant(settings.smc, name)
+        out[name] = _time_smc(vehicle, energy_fn, smc, key, settings)
         _log(
             f"smc {name:12s} {out[name]['seconds_per_vehicle']:8.2f} s per vehicle "
             f"(+{out[name]['smc_compile_s']:.1f} s first call)"
         )
         if name in settings.long_schedule_variants:
-            long = _smc_config(settings.long_schedule, name)
+            long = smc_for_variant(settings.long_schedule, name)
             entry = _time_smc(vehicle, energy_fn, long, key, settings)
             entry.update(n_particles=long.n_particles, n_iterations=long.n_iterations)
             out[name]["long_schedule"] = entry
@@ -533,7 +529,7 @@ def bench_scaling(model, settings: BenchSettings, cfg: EnergyConfig, energy_fns:
         )
         _log(f"scaling F={n_faces:5d} {settings.n_particles / timing.seconds:10.0f} particles/s")
     variant = settings.vehicles_variant
-    config = _smc_config(settings.smc, variant)
+    config = smc_for_variant(settings.smc, variant)
     energy_fn = energy_fns(variant)
     key = jax.random.PRNGKey(settings.seed + 11)
     for n_vehicles in settings.vehicles_sweep:

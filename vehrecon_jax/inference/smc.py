@@ -373,8 +373,7 @@ def run_smc(
     def energy(state):
         return energy_fn(state, obs)
 
-    initial_particle = _as_state(initial_particle)
-    n_dims = state_dims(jax.tree_util.tree_map(lambda x: x[None], initial_particle))
+    n_dims = state_dims(jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], initial_particle))
     keys = jax.random.split(key, config.n_iterations + 1)
     noise = jax.vmap(lambda k: unit_noise(k, config.n_particles, n_dims))(keys)
     state = init(noise[0], initial_particle, energy, config)
