@@ -19,6 +19,7 @@ from ``cfg.w_*`` (paper: all 1); both shape priors use ``cfg.w_shape``.
 from __future__ import annotations
 
 import functools
+from collections.abc import Mapping
 
 import jax.numpy as jnp
 
@@ -64,6 +65,12 @@ def active_terms(cfg) -> tuple[str, ...]:
 def weight(cfg, name: str) -> float:
     """Relative weight of term ``name``."""
     return getattr(cfg, WEIGHT_FIELD[name])
+
+
+def weighted_sum(cfg, terms: Mapping[str, float]) -> float:
+    """``sum_k w_k E_k`` of already evaluated terms (host floats, e.g. a vehicle's reported
+    ``energy_terms``): the total that :func:`total_energy` computes under jit."""
+    return float(sum(weight(cfg, name) * value for name, value in terms.items()))
 
 
 def energy_terms(state: VehicleState, obs: Observation, model: ShapeModel, cfg) -> dict:

@@ -91,6 +91,24 @@ def stack_observations(observations: Sequence, config):
     return batch, n_vehicles, bucket_size(n_vehicles, config.vehicle_buckets)
 
 
+def vehicle_terms(terms_fn, states: VehicleState, observations: Sequence, config) -> list[dict]:
+    """Per-vehicle values of ``terms_fn(states, batch) -> {name: (V,) array}`` (a jitted vmap
+    over vehicles) at ``states`` (leading vehicle axis), the observations padded to the
+    sampler's buckets of ``config`` as :func:`infer_vehicles` pads them (so it compiles once per
+    bucket, not once per point count); padded vehicles repeat the first and are dropped.
+
+    Returns:
+      one ``{name: float}`` per vehicle.
+    """
+    batch, n_vehicles, n_padded = stack_observations(observations, config)
+    padded_states = jax.tree_util.tree_map(
+        lambda x: np.concatenate([np.asarray(x)] + [np.asarray(x)[:1]] * (n_padded - len(x))),
+        states,
+    )
+    values = jax.device_get(terms_fn(padded_states, batch))
+    return [{name: float(v[i]) for name, v in values.items()} for i in range(n_vehicles)]
+
+
 def stack_padded(
     observations: Sequence,
     variable_axes: Mapping[str, int],

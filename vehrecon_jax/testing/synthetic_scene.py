@@ -55,7 +55,7 @@ from vehrecon_jax.geometry.camera import StereoRig, depth_sigma, project, projec
 from vehrecon_jax.geometry.ground import GroundFrame, GroundPlane, vehicle_to_camera
 from vehrecon_jax.geometry.viewpoint import viewpoint_azimuth
 from vehrecon_jax.inference.initialisation import initial_position
-from vehrecon_jax.pipeline import FREESPACE_WINDOW_CELLS
+from vehrecon_jax.pipeline.observations import FREESPACE_WINDOW_CELLS
 from vehrecon_jax.shape.model import SIDES, ShapeModel, synthesize
 from vehrecon_jax.state import VehicleState
 from vehrecon_jax.stereo.freespace import build_free_space_grid

@@ -98,10 +98,12 @@ def test_estimate_not_beaten_by_itself_turned_front_to_back(frame_result, recons
             np.float32
         )
     )
-    turned_terms = reconstructor._per_vehicle_terms(turned, result.observations)
+    turned_terms = reconstructor.vehicle_terms(turned, result.observations)
     for estimate, terms in zip(result.estimates, turned_terms, strict=True):
-        assert estimate.energy == pytest.approx(reconstructor._total(estimate.terms), abs=1e-5)
-        assert reconstructor._total(terms) >= estimate.energy - 1e-5
+        assert estimate.energy == pytest.approx(
+            reconstructor.total_energy(estimate.terms), abs=1e-5
+        )
+        assert reconstructor.total_energy(terms) >= estimate.energy - 1e-5
         assert estimate.to_json()["turned_front_back"] == estimate.turned
 
 

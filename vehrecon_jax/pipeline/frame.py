@@ -1,0 +1,295 @@
+"""One stereo frame in, vehicle estimates out: :class:`Reconstructor` chains the stages.
+
+``stereo pair + calib -> disparity -> points -> ground plane -> free-space grid -> detections ->
+CNN observations -> per-vehicle Observation -> SMC (all vehicles of the frame batched) ->
+front/back check -> estimates`` (the README's data flow; frames and signs:
+``docs/conventions.md``). The stages are plain functions (:mod:`~vehrecon_jax.pipeline.stages`,
+:mod:`~vehrecon_jax.pipeline.observations`, :mod:`~vehrecon_jax.pipeline.kitti_output`,
+:mod:`vehrecon_jax.inference`); this module only orders them and keeps every intermediate in
+:class:`FrameResult` for debugging and pictures.
+
+:class:`Reconstructor` holds what is expensive to make and safe to reuse across frames: the shape
+model, the CNN and the jitted energy (one compilation per shape bucket for a whole run).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from vehrecon_jax.config import Config, EnergyConfig
+from vehrecon_jax.data.kitti import Calibration, Label
+from vehrecon_jax.detect.detection import Detection
+from vehrecon_jax.energy.observation import Observation
+from vehrecon_jax.energy.total import active_terms, energy_terms, make_energy_fn, weighted_sum
+from vehrecon_jax.errors import InputError
+from vehrecon_jax.geometry.camera import StereoRig
+from vehrecon_jax.inference.batching import (
+    OBSERVATION_PAD_VALUES,
+    OBSERVATION_VARIABLE_AXES,
+    infer_vehicles,
+    vehicle_terms,
+)
+from vehrecon_jax.inference.front_back import turn_if_lower
+from vehrecon_jax.pipeline import stages
+from vehrecon_jax.pipeline.kitti_output import VehicleEstimate, vehicle_estimates
+from vehrecon_jax.pipeline.observations import initial_particle_of, vehicle_observation
+from vehrecon_jax.shape.model import ShapeModel
+from vehrecon_jax.state import VehicleState
+from vehrecon_jax.stereo.scene_layout import SceneLayout
+from vehrecon_jax.stereo.vehicle_points import VehicleObservation
+from vehrecon_jax.variants import CNN_TERMS
+
+log = logging.getLogger(__name__)
+
+DEFAULT_CONFIG = Config()  # frozen, so one shared default is safe
+
+
+@dataclasses.dataclass
+class FrameResult:
+    """Everything one frame produced, intermediates included.
+
+    ``skipped`` lists (detection index, reason) for detections that could not be fitted (no
+    stereo points, ...); ``timings`` holds seconds per stage. ``layout.free_space`` is the grid
+    the position prior read: without the ground seen under the detected vehicles when
+    ``[scene] clear_under_vehicles`` (the detector ran on the full grid).
+    """
+
+    layout: SceneLayout
+    rig: StereoRig
+    detections: list[Detection]
+    observations: list[Observation]
+    estimates: list[VehicleEstimate]
+    skipped: list[tuple[int, str]]
+    timings: dict[str, float]
+    cnn_used: bool
+
+
+def energy_config_for(energy: EnergyConfig, has_cnn: bool) -> EnergyConfig:
+    """The energy section actually used: without a CNN, the CNN terms of the variant are dropped.
+
+    The shape prior stays: with a uniform type distribution it penalises the mean distance to
+    all type modes, which is what the paper's prior reduces to without type information.
+    """
+    if has_cnn:
+        return energy
+    terms = tuple(t for t in active_terms(energy) if t not in CNN_TERMS)
+    if terms != active_terms(energy):
+        log.info(
+            "no CNN weights: energy terms %s (variant %s without %s)",
+            terms,
+            energy.variant,
+            ", ".join(t for t in active_terms(energy) if t in CNN_TERMS),
+        )
+    return dataclasses.replace(energy, terms=terms)
+
+
+def cnn_in_model_types(cnn, model: ShapeModel, weights_source: str):
+    """The CNN with its type distribution re-expressed over the shape model's types by name
+    (``type_probs`` are read by index; types the CNN does not know get probability 0).
+
+    Raises:
+      InputError: the CNN's types differ and it cannot be re-ordered.
+    """
+    cnn_types = tuple(getattr(cnn, "type_names", ()) or ())
+    if not cnn_types or not model.type_names or cnn_types == tuple(model.type_names):
+        return cnn
+    if not hasattr(cnn, "with_type_order"):
+        raise InputError(
+            weights_source,
+            f"CNN types {cnn_types} differ from the shape model's "
+            f"{tuple(model.type_names)} ([shape].asm_path)",
+        )
+    unknown = sorted(set(model.type_names) - set(cnn_types))
+    if unknown:
+        log.info("CNN knows no %s: those types get type probability 0", unknown)
+    return cnn.with_type_order(model.type_names)
+
+
+class Reconstructor:
+    """The method with its expensive parts loaded once; call :meth:`reconstruct_frame`.
+
+    Args:
+      config: the whole config (stages read their own sections).
+      model: the shape model (default: :func:`vehrecon_jax.shape.load_shape_model_from_config`).
+      cnn: a CNN predictor with ``predict(left, right, boxes_l, boxes_r, heatmap_size)``, or None
+        for no CNN: then the CNN's observations are uninformative (zero heatmaps, uniform
+        viewpoint and type distributions), which makes the CNN terms constant.
+
+    Two steps beyond the paper are config switches, so ``config.toml`` records them:
+    ``[scene] clear_under_vehicles`` (:func:`~vehrecon_jax.pipeline.stages.free_space_for_prior`)
+    and ``[smc] front_back_check`` (:func:`~vehrecon_jax.inference.front_back.turn_if_lower`).
+    """
+
+    def __init__(
+        self,
+        config: Config = DEFAULT_CONFIG,
+        model: ShapeModel | None = None,
+        cnn=None,
+    ):
+        if model is None:
+            from vehrecon_jax.shape import load_shape_model_from_config
+
+            model = load_shape_model_from_config(config.shape)
+        self.config = config
+        self.model = model
+        if cnn is not None:
+            cnn = cnn_in_model_types(cnn, model, config.cnn.weights_path or "CNN weights")
+        self.cnn = cnn
+        self.energy_config = energy_config_for(config.energy, has_cnn=cnn is not None)
+        self.energy_fn = make_energy_fn(model, self.energy_config)
+        energy_config = self.energy_config
+        self._terms_fn = jax.jit(jax.vmap(lambda s, o: energy_terms(s, o, model, energy_config)))
+
+    # -- stages (the functions of pipeline.stages with this reconstructor's config) -------------
+
+    def layout(self, left, right, rig: StereoRig, disparity=None) -> SceneLayout:
+        return stages.frame_layout(left, right, rig, self.config, disparity)
+
+    def detect(
+        self,
+        layout: SceneLayout,
+        rig: StereoRig,
+        labels: Sequence[Label] | None = None,
+        detections_path: str | Path | None = None,
+        image_shape: tuple[int, int] | None = None,
+        labels_source: str | Path | None = None,
+    ) -> list[Detection]:
+        return stages.detect(
+            layout, rig, self.config.detect, labels, detections_path, image_shape, labels_source
+        )
+
+    def vehicle_points(
+        self, layout: SceneLayout, detections: Sequence[Detection], image_shape
+    ) -> tuple[list[int], list[VehicleObservation], list[tuple[int, str]]]:
+        return stages.vehicle_points(layout, detections, image_shape, self.config.scene)
+
+    def vehicle_terms(self, states: VehicleState, observations) -> list[dict[str, float]]:
+        """Unweighted energy terms of each vehicle's state (leading vehicle axis), in one call
+        padded to the sampler's buckets."""
+        return vehicle_terms(self._terms_fn, states, observations, self.config.smc)
+
+    def total_energy(self, terms: dict[str, float]) -> float:
+        """The weighted total of one vehicle's unweighted terms (this energy's weights)."""
+        return weighted_sum(self.energy_config, terms)
+
+    # -- the frame ------------------------------------------------------------------------------
+
+    def reconstruct_frame(
+        self,
+        left: np.ndarray,
+        right: np.ndarray,
+        calib: Calibration | StereoRig,
+        *,
+        key: jax.Array | None = None,
+        labels: Sequence[Label] | None = None,
+        detections: Sequence[Detection] | None = None,
+        detections_path: str | Path | None = None,
+        disparity: np.ndarray | None = None,
+        labels_source: str | Path | None = None,
+    ) -> FrameResult:
+        """Reconstructs every vehicle of one frame.
+
+        Args:
+          left, right: the rectified pair (H, W, 3) RGB uint8.
+          calib: the frame's calibration (or its stereo rig).
+          key: PRNG key of the frame (default ``PRNGKey(config.seed)``); same key, same result.
+          labels: the frame's labels (needed by the ``labels`` detector only).
+          detections: detections to use instead of running the configured detector.
+          detections_path: the frame's detections file (for a file detector over a dataset).
+          disparity: a precomputed disparity map instead of running the matcher.
+          labels_source: the labels' file, named in errors about its rows.
+        """
+        if left.shape != right.shape:
+            raise InputError(
+                None, f"left {left.shape} and right {right.shape} images differ in size"
+            )
+        config = self.config
+        rig = calib if isinstance(calib, StereoRig) else calib.rig
+        key = jax.random.PRNGKey(config.seed) if key is None else key
+        image_shape = left.shape[:2]
+        timings: dict[str, float] = {}
+
+        started = time.perf_counter()
+        layout = self.layout(left, right, rig, disparity)
+        timings["scene_layout_s"] = time.perf_counter() - started
+
+        started = time.perf_counter()
+        if detections is None:
+            detections = self.detect(
+                layout, rig, labels, detections_path, image_shape, labels_source
+            )
+        detections = list(detections)
+        kept, stereo_obs, skipped = self.vehicle_points(layout, detections, image_shape)
+        kept_detections = [detections[i] for i in kept]
+        if config.scene.clear_under_vehicles and kept:
+            layout = stages.free_space_for_prior(layout, kept_detections, image_shape, config)
+        timings["detection_s"] = time.perf_counter() - started
+
+        started = time.perf_counter()
+        predictions = [None] * len(kept)
+        if self.cnn is not None and kept:
+            predictions = self.cnn.predict(
+                left,
+                right,
+                np.stack([o.left_box for o in stereo_obs]),
+                np.stack([o.right_box for o in stereo_obs]),
+                heatmap_size=config.energy.heatmap_size,
+                disparity=layout.disparity,
+                focal_baseline=rig.fx * rig.baseline,
+            )
+        timings["cnn_s"] = time.perf_counter() - started
+
+        observations = [
+            vehicle_observation(layout, rig, stereo, self.model, config, prediction)
+            for stereo, prediction in zip(stereo_obs, predictions, strict=True)
+        ]
+        initials = [
+            initial_particle_of(layout, stereo, self.model, prediction)
+            for stereo, prediction in zip(stereo_obs, predictions, strict=True)
+        ]
+
+        estimates: list[VehicleEstimate] = []
+        started = time.perf_counter()
+        if observations:
+            result = infer_vehicles(
+                key,
+                initials,
+                observations,
+                self.energy_fn,
+                config.smc,
+                variable_axes=OBSERVATION_VARIABLE_AXES,
+                pad_values=OBSERVATION_PAD_VALUES,
+            )
+            result = jax.device_get(result)
+            terms = self.vehicle_terms(result.estimate, observations)
+            turned = [False] * len(observations)
+            if config.smc.front_back_check:
+                result, terms, turned = turn_if_lower(
+                    result,
+                    terms,
+                    lambda states: self.vehicle_terms(states, observations),
+                    self.total_energy,
+                )
+            estimates = vehicle_estimates(
+                result,
+                terms,
+                turned,
+                kept_detections,
+                observations,
+                self.model,
+                layout.frame,
+                rig,
+                image_shape,
+                typed_by_cnn=self.cnn is not None,
+            )
+        timings["inference_s"] = time.perf_counter() - started
+        return FrameResult(
+            layout, rig, detections, observations, estimates, skipped, timings, self.cnn is not None
+        )

@@ -1,0 +1,112 @@
+"""The frame stages before the energy, each a plain function of the config's sections: the
+scene layout, the detector, the vehicles' points, the free-space grid the position prior reads.
+:class:`~vehrecon_jax.pipeline.frame.Reconstructor` calls them in this order."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from vehrecon_jax.config import Config, DetectConfig, SceneConfig
+from vehrecon_jax.data.kitti import Label
+from vehrecon_jax.detect.detection import Detection
+from vehrecon_jax.detect.under_vehicle import ground_under_vehicles
+from vehrecon_jax.errors import InputError
+from vehrecon_jax.geometry.camera import StereoRig
+from vehrecon_jax.stereo.freespace import grid_without
+from vehrecon_jax.stereo.scene_layout import SceneLayout, scene_layout, scene_layout_from_disparity
+from vehrecon_jax.stereo.vehicle_points import (
+    NoVehiclePoints,
+    VehicleObservation,
+    extract_vehicle_points,
+)
+
+
+def frame_layout(left, right, rig: StereoRig, config: Config, disparity=None) -> SceneLayout:
+    """Disparity (or the given ``disparity`` map), points, ground plane and free-space grid."""
+    if disparity is not None:
+        return scene_layout_from_disparity(disparity, rig, config.stereo, config.scene)
+    return scene_layout(left, right, rig, config.stereo, config.scene)
+
+
+def detect(
+    layout: SceneLayout,
+    rig: StereoRig,
+    config: DetectConfig,
+    labels: Sequence[Label] | None = None,
+    detections_path: str | Path | None = None,
+    image_shape: tuple[int, int] | None = None,
+    labels_source: str | Path | None = None,
+) -> list[Detection]:
+    """The detections of ``config.source``: "stereo" (clusters of the layout's points),
+    "labels" (the frame's label_2 boxes), else a detections file (``detections_path`` or the
+    source itself)."""
+    source = config.source
+    if source == "stereo":
+        from vehrecon_jax.detect.stereo_detector import detect_vehicles
+
+        return detect_vehicles(layout, rig, config)
+    if source == "labels":
+        if labels is None:
+            raise InputError(None, "detector 'labels' needs the frame's label_2 file")
+        from vehrecon_jax.detect.from_labels import detections_from_labels
+
+        return detections_from_labels(
+            labels, layout.cloud, rig, config, source=str(labels_source or "labels")
+        )
+    from vehrecon_jax.detect.detections_file import read_detections
+
+    return read_detections(detections_path or source, image_shape)
+
+
+def vehicle_points(
+    layout: SceneLayout, detections: Sequence[Detection], image_shape, config: SceneConfig
+) -> tuple[list[int], list[VehicleObservation], list[tuple[int, str]]]:
+    """Each detection's stereo points. Returns (indices of the detections kept, their points,
+    (index, reason) of those skipped for want of points)."""
+    kept, observations, skipped = [], [], []
+    for index, detection in enumerate(detections):
+        try:
+            observation = extract_vehicle_points(
+                layout.cloud,
+                layout.ground,
+                layout.frame,
+                detection.mask_or_box(image_shape),
+                detection.box,
+                config,
+                source=f"detection {index}",
+            )
+        except NoVehiclePoints as exc:
+            skipped.append((index, str(exc)))
+            continue
+        kept.append(index)
+        observations.append(observation)
+    return kept, observations, skipped
+
+
+def free_space_for_prior(
+    layout: SceneLayout, detections: Sequence[Detection], image_shape, config: Config
+) -> SceneLayout:
+    """The layout with the ground points seen under the detected vehicles left out of the
+    free-space grid (:mod:`vehrecon_jax.detect.under_vehicle`; ``[scene]
+    clear_under_vehicles``): the grid the position prior reads, and the one the frame's result
+    keeps."""
+    removed = ground_under_vehicles(
+        layout.cloud,
+        layout.ground.labels,
+        detections,
+        image_shape,
+        tolerance_px=config.stereo.sigma_disparity_px,
+        tolerance_m=config.scene.cell_size_m,
+    )
+    if removed.size == 0:
+        return layout
+    grid = grid_without(
+        layout.free_space,
+        layout.cloud.points,
+        layout.ground.labels,
+        layout.frame,
+        removed,
+        config.scene,
+    )
+    return layout._replace(free_space=grid)
