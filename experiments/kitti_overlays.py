@@ -1,13 +1,14 @@
 """Reconstruct the real KITTI frames of ../shared and draw them (issue: pipeline pictures).
 
-    .venv/bin/python experiments/kitti_overlays.py [--variant base_s_p_o] [--asm PATH]
-        [--cnn-weights vehrecon_jax/assets/cnn_narrow]
+    .venv/bin/python experiments/kitti_overlays.py [--variant full] [--asm PATH]
+        [--cnn-weights none|shipped|PATH] [--config FILE]
 
 Writes ``docs/pipeline/kitti_<frame><suffix>_wireframes.png`` (fitted wireframes on the left
 image; it holds KITTI pixels, so it is git-ignored and made here on demand),
 ``docs/pipeline/<frame><suffix>_bev.png`` and ``<frame><suffix>_3d.png`` (plots of our own points
-and fits); the suffix is empty for the default run (Base+S+P+O without CNN, i.e. Base+S+P) and
-``_<variant>[_cnn]`` otherwise. For 000046 it prints the position and heading error of the
+and fits); the suffix is empty for the default run (the package's default config, as
+``vehrecon reconstruct`` runs it: Full+refine with the shipped CNN) and ``_<variant>[_cnn]``
+otherwise. For 000046 it prints the position and heading error of the
 estimate nearest to the reference detection in ``ref_detection`` (another method's output, not
 ground truth) and to the car's pose fitted to KITTI's ground-truth disparity ``disp_occ_0``
 (:func:`gt_disparity_pose`; ``docs/pipeline/README.md`` explains why both are given).
@@ -66,26 +67,34 @@ def pose_errors(t, theta, t_ref, theta_ref) -> tuple[float, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--variant", default="base_s_p_o")
-    parser.add_argument("--asm", default="")
-    parser.add_argument("--cnn-weights", default="")
+    parser.add_argument("--variant", default=None, help="energy variant (default: the config's)")
+    parser.add_argument("--asm", default=None, help="shape model (default: the config's)")
+    parser.add_argument(
+        "--cnn-weights", default=None, help="none | shipped | PATH (default: config's)"
+    )
+    parser.add_argument("--config", default=None, help="a TOML config (default: the defaults)")
     parser.add_argument("--out", type=Path, default=REPO / "docs" / "pipeline")
     parser.add_argument("--seed", type=int, default=0, help="the run's seed (frame keys follow it)")
     args = parser.parse_args()
-    config = load_config(
-        overrides={
-            "seed": args.seed,
-            "energy": {"variant": args.variant},
-            "shape": {"asm_path": args.asm},
-            "cnn": {"weights": args.cnn_weights},
-        }
-    )
+    overrides: dict = {"seed": args.seed}
+    if args.variant is not None:
+        overrides["energy"] = {"variant": args.variant}
+    if args.asm is not None:
+        overrides["shape"] = {"asm_path": args.asm}
+    if args.cnn_weights is not None:
+        overrides["cnn"] = {"weights": args.cnn_weights}
+    config = load_config(args.config, overrides=overrides)
     reconstructor = reconstructor_for(config)
+    variant = config.energy.variant
     suffix = ""
-    if args.variant != "base_s_p_o" or args.cnn_weights or args.asm:
-        suffix = f"_{args.variant}" + ("_cnn" if args.cnn_weights else "")
+    if args.variant is not None or args.cnn_weights is not None or args.asm or args.config:
+        suffix = f"_{variant}" + ("_cnn" if config.cnn.enabled else "")
         suffix += "_" + Path(args.asm).stem if args.asm else ""
-    print(f"variant {args.variant}, terms {reconstructor.energy_config.terms or 'of the variant'}")
+        suffix += "_" + Path(args.config).stem if args.config else ""
+    print(
+        f"variant {variant}, terms {reconstructor.energy_config.terms or 'of the variant'}, "
+        f"sigma_disp {config.stereo.sigma_disparity_px} px, CNN {config.cnn.weights_path or 'none'}"
+    )
     for folder, frame_id in FRAMES.items():
         frame = KittiDataset(SHARED / folder).frame(frame_id)
         left, right = frame.load_stereo()
@@ -103,7 +112,7 @@ def main() -> None:
             ground_points,
             result.layout.free_space,
             footprints,
-            title=f"KITTI {frame_id}: free space and fitted footprints ({args.variant})",
+            title=f"KITTI {frame_id}: free space and fitted footprints ({variant})",
             extent=(-20, 20, 0, 45),
         )
         points = np.concatenate([o.points[np.asarray(o.point_mask)] for o in result.observations])

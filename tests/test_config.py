@@ -10,12 +10,17 @@ from vehrecon_jax.config import Config, dumps_toml, load_config
 from vehrecon_jax.errors import InputError
 
 
-def test_defaults_are_the_papers():
+def test_defaults_are_the_papers_but_two_measured_choices():
     cfg = load_config()
     assert (cfg.smc.n_particles, cfg.smc.n_iterations, cfg.smc.n_seeds) == (200, 10, 10)
     assert cfg.smc.shrink == 0.85 and cfg.scene.cell_size_m == 0.25
     assert cfg.shape.n_components == 3 and cfg.energy.sigma_model_m == 0.10
-    assert cfg.stereo.sigma_disparity_px == 1.0
+    assert all(getattr(cfg.energy, f"w_{n}") == 1.0 for n in ("3d", "keypoint", "wireframe"))
+    # beyond the paper (docs/results.md, Part 0d): SGBM's measured sigma_disp (paper: 1 px) and
+    # the paper's Full energy with the seeds refined (paper: "full" without refinement)
+    assert cfg.stereo.sigma_disparity_px == 0.39
+    assert cfg.energy.variant == "full_refine" and cfg.smc.refine
+    assert cfg.cnn.enabled
 
 
 def test_config_is_frozen_and_hashable():

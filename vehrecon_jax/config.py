@@ -61,7 +61,11 @@ class StereoConfig:
     speckle_window_size: int = 200  # largest speckle removed [px area]
     speckle_range: int = 2  # disparity variation within a speckle [px]
     left_right_max_diff: float = 1.0  # left-right consistency tolerance in pixels (< 0: off)
-    sigma_disparity_px: float = 1.0  # sigma_disp of the paper's error propagation
+    # sigma_disp of the paper's error propagation. Paper: 1 px (its assumption for ELAS on KITTI);
+    # default: SGBM's 0.39 px measured on the rendered learning scenes (docs/results.md, Part
+    # 0d; experiments/disparity_noise.py measures it on a root with ground-truth disparity and
+    # vehicle masks); experiments/configs/calibration/sigma_disparity_paper.toml sets the paper's
+    sigma_disparity_px: float = 0.39
     max_depth_m: float = 80.0  # points farther away (disparity below fB/80 ~ 5 px) are dropped
 
     def __post_init__(self):
@@ -134,8 +138,10 @@ class EnergyConfig:
     ``terms`` list overrides it with any subset of ENERGY_TERMS.
     """
 
-    # the paper's ablation: base | base_s | base_s_p_o | base_k_w | full | full_refine
-    variant: str = "full"
+    # the paper's ablation: base | base_s | base_s_p_o | base_k_w | full | full_refine. Default:
+    # the paper's Full energy with gradient refinement of the sampler's seeds (beyond the paper;
+    # "full" is the paper's sampler alone), the variant that meets the heading bounds
+    variant: str = "full_refine"
     terms: tuple[str, ...] = ()  # explicit term list overriding the variant (empty: the variant's)
     w_3d: float = 1.0  # weight of E_3D, point-to-surface Huber (paper: 1)
     w_keypoint: float = 1.0  # weight of E_K, keypoint heatmaps (paper: 1)

@@ -33,7 +33,7 @@ def test_one_config_per_variant_and_nothing_else():
 
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_configs_change_only_the_variant_and_refinement(variant):
-    """Every other parameter keeps the paper's default, so the variants differ in terms only."""
+    """Every other parameter keeps the package's default, so the variants differ in terms only."""
     config = load_config(CONFIGS / f"{variant}.toml")
     default = Config()
     assert config.stereo == default.stereo
@@ -81,3 +81,11 @@ def test_calibrated_disparity_sigma_is_the_measured_value_and_nothing_else():
         measured["sigma_disparity_px"], abs=0.0051
     )
     assert "learn" in measured["root"]  # measured on the learning scenes, not the benchmark
+
+
+def test_default_sigma_is_the_calibrated_one_and_the_paper_file_restores_1_px():
+    calibrated = load_config(CONFIGS / "calibration" / "sigma_disparity_rendered.toml")
+    assert calibrated == Config()  # the default is the value measured on the learning scenes
+    paper = load_config(CONFIGS / "calibration" / "sigma_disparity_paper.toml")
+    assert paper.stereo == dataclasses.replace(Config().stereo, sigma_disparity_px=1.0)
+    assert dataclasses.replace(paper, stereo=Config().stereo) == Config()
