@@ -10,6 +10,7 @@ samples) print as ``-``.
 from __future__ import annotations
 
 from vehrecon_jax.eval.difficulty import DIFFICULTIES
+from vehrecon_jax.markdown import table as markdown_table
 
 
 def _fmt(value, digits: int) -> str:
@@ -18,12 +19,6 @@ def _fmt(value, digits: int) -> str:
     if isinstance(value, int):
         return str(value)
     return f"{value:.{digits}f}"
-
-
-def _table(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(row) + " |" for row in rows]
-    return "\n".join(lines)
 
 
 POSE_COLUMNS = (
@@ -55,7 +50,7 @@ def pose_table(results: dict, label: str = "") -> str:
         ]
         for d in DIFFICULTIES
     ]
-    return _table(header, rows)
+    return markdown_table(header, rows)
 
 
 def variants_pose_table(results_by_variant: dict[str, dict]) -> str:
@@ -66,7 +61,7 @@ def variants_pose_table(results_by_variant: dict[str, dict]) -> str:
         for d in DIFFICULTIES
         for variant, results in results_by_variant.items()
     ]
-    return _table(header, rows)
+    return markdown_table(header, rows)
 
 
 def flat_rows(results_by_variant: dict[str, dict]) -> list[dict]:
@@ -92,7 +87,7 @@ def lateral_longitudinal_table(results: dict) -> str:
     keys = ["t25_lat", "t50_lat", "t75_lat", "t25_lon", "t50_lon", "t75_lon"]
     header = ["%", *keys]
     rows = [[d, *[_fmt(results[d].get(k), 1) for k in keys]] for d in DIFFICULTIES]
-    return _table(header, rows)
+    return markdown_table(header, rows)
 
 
 def distance_table(results: dict) -> str:
@@ -112,7 +107,7 @@ def distance_table(results: dict) -> str:
         rows.append([d, "ε^θ_Med [°]", *[_fmt(row["median_theta_deg"], 1) for row in by]])
         rows.append([d, "ε_p [m]", *[span(row["perpendicular_m"], 2) for row in by]])
         rows.append([d, "ε^t_Med [m]", *[_fmt(row["median_t_m"], 2) for row in by]])
-    return _table(header, rows)
+    return markdown_table(header, rows)
 
 
 def shape_table(results: dict) -> str:
@@ -132,7 +127,7 @@ def shape_table(results: dict) -> str:
     ]
     header = ["", *[title for _, title, _ in keys]]
     rows = [[d, *[_fmt(results[d].get(k), digits) for k, _, digits in keys]] for d in DIFFICULTIES]
-    return _table(header, rows)
+    return markdown_table(header, rows)
 
 
 def markdown_report(results: dict) -> str:
