@@ -157,10 +157,8 @@ def test_train_cnn_on_several_crop_folders(tmp_path, meshes):
 
 
 def test_crops_of_an_unknown_type_train_no_type_loss(tmp_path, meshes):
-    import argparse
-
     from vehrecon_jax.cnn.scene_crops import UNKNOWN_TYPE
-    from vehrecon_jax.commands.train_cnn import scene_crop_datasets
+    from vehrecon_jax.cnn.training_sets import scene_crop_datasets
     from vehrecon_jax.config import load_config
 
     assert _run(tmp_path / "train", meshes, "--seed", "0") == 0
@@ -173,15 +171,9 @@ def test_crops_of_an_unknown_type_train_no_type_loss(tmp_path, meshes):
     np.savez(shard, **arrays)
     names = ("compact", "sedan", "SUV", "estate", "sports", "truck", "van")
     cfg = load_config(None, {"cnn": {"input_size": 32}}).cnn
-    args = argparse.Namespace(
-        crops=[tmp_path / "train"],
-        val_crops=[tmp_path / "val"],
-        cad=None,
-        val_cad=None,
-        n_train=None,
-        n_val=None,
+    train, val, _ = scene_crop_datasets(
+        [tmp_path / "train"], [tmp_path / "val"], None, None, cfg, names
     )
-    train, val, _ = scene_crop_datasets(args, cfg, names)
     unknown = train["type"] == UNKNOWN_TYPE
     assert unknown.any() and (~unknown).any()
     assert train["type_mask"][unknown].all() and train["type_mask"].shape == (len(unknown), 7)

@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
 import logging
 from pathlib import Path
 
@@ -142,71 +141,18 @@ def _cnn_config(args):
     return config
 
 
-def cached_dataset(path: Path, render, progress: bool) -> dict[str, np.ndarray]:
-    """Loads ``path`` (npz) if present, else renders and stores it."""
-    if path.is_file():
-        with np.load(path) as data:
-            return {k: data[k] for k in data.files}
-    data = render(progress)
-    from vehrecon_jax.data.atomic import atomic_open
-
-    with atomic_open(path, "wb") as handle:
-        np.savez(handle, **data)
-    return data
-
-
-def _vehicle_sets(cfg, type_names, cad, val_cad, cache):
-    """(train, val) vehicle sets ``(points, types, tag, description)``: templates or CAD."""
-    from vehrecon_jax.cnn.training_data import cad_vehicles, template_vehicles
-
-    if (cad is None) != (val_cad is None):
-        raise InputError("--cad/--val-cad", "give both (training and held-out CAD meshes) or none")
-    if cad is None:
-        sets = []
-        for seed in (cfg.train_template_seed, cfg.val_template_seed):
-            points, types, _ = template_vehicles(seed)
-            sets.append((points, types, f"t{seed}", f"template vehicles, seed {seed}"))
-        return sets
-    sets = []
-    for folder in (cad, val_cad):
-        points, types, ids = cad_vehicles(folder, type_names, cache)
-        digest = hashlib.sha1("\n".join(ids).encode()).hexdigest()[:8]
-        sets.append((points, types, f"cad{digest}", f"{len(ids)} CAD meshes of {folder}: {ids}"))
-    return sets
-
-
-def datasets(cfg, out: Path, progress: bool, vehicle_sets=None):
-    """Rendered (train, val) crops, cached in ``OUT/data``; template vehicles by default."""
-    from vehrecon_jax.cnn.training_data import RenderSettings, render_dataset
-
-    settings = RenderSettings(
-        crop_size=cfg.input_size,
-        keypoint_sigma=cfg.keypoint_sigma,
-        wireframe_sigma=cfg.wireframe_sigma,
-    )
-    if vehicle_sets is None:
-        vehicle_sets = _vehicle_sets(cfg, None, None, None, None)
-    (train_pts, train_types, train_tag, _), (val_pts, val_types, val_tag, _) = vehicle_sets
-    tag = f"s{cfg.input_size}"
-    train = cached_dataset(
-        out / "data" / f"train_{tag}_n{cfg.n_train}_{train_tag}.npz",
-        lambda p: render_dataset(train_pts, train_types, cfg.n_train, cfg.seed, settings, p),
-        progress,
-    )
-    val = cached_dataset(
-        out / "data" / f"val_{tag}_n{cfg.n_val}_{val_tag}.npz",
-        lambda p: render_dataset(val_pts, val_types, cfg.n_val, cfg.seed + 10_000, settings, p),
-        progress,
-    )
-    return train, val
-
-
 def run(args: argparse.Namespace) -> int:
     import jax
 
     from vehrecon_jax.cnn.augment import appearance_mirror
     from vehrecon_jax.cnn.model import architecture, init_variables
     from vehrecon_jax.cnn.train import Trainer, fit
+    from vehrecon_jax.cnn.training_sets import (
+        rendered_datasets,
+        scene_crop_datasets,
+        template_type_names,
+    )
+    from vehrecon_jax.cnn.training_sets import vehicle_sets as make_vehicle_sets
     from vehrecon_jax.cnn.weights_import import import_vgg19
     from vehrecon_jax.shape import load_shape_model_from_config
     from vehrecon_jax.shape import topology as topo
@@ -216,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
     shape = load_shape_model_from_config(config.shape)
     appearance = np.asarray(shape.appearance)
     templates = args.cad is None and args.crops is None and args.val_crops is None
-    if templates and tuple(shape.type_names) != tuple(_template_type_names()):
+    if templates and tuple(shape.type_names) != tuple(template_type_names()):
         raise InputError(
             args.config or "shape model",
             f"shape model types {shape.type_names} differ from the rendered "
@@ -249,12 +195,21 @@ def run(args: argparse.Namespace) -> int:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     if args.crops is not None or args.val_crops is not None:
-        train, val, source = scene_crop_datasets(args, cfg, shape.type_names)
+        train, val, source = scene_crop_datasets(
+            args.crops,
+            args.val_crops,
+            args.n_train,
+            args.n_val,
+            cfg,
+            shape.type_names,
+            args.cad,
+            args.val_cad,
+        )
         vehicle_sets = ((None, None, None, source["train"]), (None, None, None, source["val"]))
     else:
         cache = args.registrations or out / "cad_keypoints"
-        vehicle_sets = _vehicle_sets(cfg, shape.type_names, args.cad, args.val_cad, cache)
-        train, val = datasets(cfg, out, not args.quiet, vehicle_sets)
+        vehicle_sets = make_vehicle_sets(cfg, shape.type_names, args.cad, args.val_cad, cache)
+        train, val = rendered_datasets(cfg, out, not args.quiet, vehicle_sets)
     kitti_source = None
     if args.kitti is not None:
         from vehrecon_jax.cnn.kitti_crops import concatenate, kitti_crops, with_full_targets
@@ -337,91 +292,3 @@ def run(args: argparse.Namespace) -> int:
         )
     print(f"weights: {out} (last), {out / 'best'} (best validation loss)")
     return 0
-
-
-def scene_crop_datasets(args, cfg, type_names):
-    """(train, val, provenance) from the ``--crops`` / ``--val-crops`` folders of scene crops.
-
-    Each side is the concatenation of its folders. Where some crop has the type -1 (a vehicle type
-    the network lacks), both sides carry ``type_mask`` (:func:`~vehrecon_jax.cnn.scene_crops.
-    type_masks`) and ``heatmap_weight`` 1, so such crops add no type loss.
-    """
-    from vehrecon_jax.cnn.scene_crops import (
-        DEPTH_KEY,
-        TRAINING_KEYS,
-        UNKNOWN_TYPE,
-        load_shards,
-        read_manifest,
-        type_masks,
-    )
-
-    if args.crops is None or args.val_crops is None:
-        raise InputError("--crops/--val-crops", "give both (training and validation crops)")
-    if args.cad is not None or args.val_cad is not None:
-        raise InputError("--crops", "give either --crops/--val-crops or --cad/--val-cad")
-    data, source, manifests = [], {}, {}
-    for name, folders, limit in (
-        ("train", args.crops, args.n_train),  # all crops unless --n-train / --n-val
-        ("val", args.val_crops, args.n_val),
-    ):
-        parts, described = [], []
-        for folder in folders:
-            if not (folder / "manifest.json").is_file():
-                raise InputError(folder, "no manifest.json: not written by `vehrecon scene-crops`")
-            manifest = read_manifest(folder)
-            manifests.setdefault(name, []).append(manifest)
-            arrays = load_shards(folder)
-            if tuple(manifest.get("type_names", ())) != tuple(type_names):
-                raise InputError(
-                    folder / "manifest.json",
-                    f"crop types {manifest.get('type_names')} differ from the shape model's "
-                    f"{tuple(type_names)} (render with --asm of this shape model)",
-                )
-            size = arrays["images"].shape[1]
-            if size != cfg.input_size:
-                raise InputError(
-                    folder, f"crops are {size} px, the network's input {cfg.input_size}"
-                )
-            part = {k: arrays[k] for k in TRAINING_KEYS}
-            if cfg.depth_channel:
-                if DEPTH_KEY not in arrays:
-                    raise InputError(
-                        folder,
-                        "crops have no depth channel: render with scene-crops --depth-channel",
-                    )
-                part["images"] = np.concatenate([part["images"], arrays[DEPTH_KEY][..., None]], -1)
-            parts.append(part)
-            templates = manifest.get("template_seed")
-            described.append(
-                f"{len(arrays['images'])} scene crops of {folder} (seed {manifest.get('seed')}, "
-                f"{manifest.get('frames')} frames, meshes {manifest.get('cad_models')}"
-                + (f", template vehicles of seed {templates}" if templates is not None else "")
-                + ")"
-            )
-        arrays = {k: np.concatenate([p[k] for p in parts]) for k in TRAINING_KEYS}
-        if limit is not None:
-            arrays = {k: v[:limit] for k, v in arrays.items()}
-        data.append(arrays)
-        source[name] = "; ".join(described)
-    if any(np.any(d["type"] == UNKNOWN_TYPE) for d in data):
-        for d in data:
-            d["type_mask"] = type_masks(d["type"], len(type_names))
-            d["heatmap_weight"] = np.ones(len(d["type"]), np.float32)
-
-    def meshes(side):
-        return {m for manifest in manifests[side] for m in manifest["cad_models"]}
-
-    def seeds(side):
-        return {(m["seed"], m.get("template_seed")) for m in manifests[side]}
-
-    if meshes("train") != meshes("val"):
-        log.warning("training and validation crops come from different mesh sets")
-    if seeds("train") & seeds("val"):
-        raise InputError("--val-crops", "has the training crops' seed: the same frames")
-    return data[0], data[1], source
-
-
-def _template_type_names():
-    from vehrecon_jax.shape.templates import TYPE_NAMES
-
-    return TYPE_NAMES
