@@ -41,7 +41,7 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--variant", choices=VARIANTS, default="full", help="energy variant (default full)"
     )
-    parser.add_argument("--config", type=Path, help="TOML config (defaults: the paper's values)")
+    parser.add_argument("--config", type=Path, help="TOML config (defaults: see `vehrecon config`)")
     parser.add_argument("--cnn-weights", help='CNN weights folder, "shipped" or "none"')
     parser.add_argument("--asm", help="shape model asset (overrides [shape].asm_path)")
     parser.add_argument(

@@ -17,33 +17,20 @@ or whether the run was resumed.
 
 ``--workers N`` spreads the frames over a local Dask cluster of N worker processes and
 ``--scheduler ADDRESS`` over an existing Dask cluster (:mod:`vehrecon_jax.distributed`); the
-outputs are the serial run's, and each worker process compiles once.
+outputs are the serial run's, and each worker process compiles once. The run itself is
+:func:`vehrecon_jax.runs.batch.reconstruct_dataset`; this module parses the arguments.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import sys
 from pathlib import Path
 
-from tqdm import tqdm
-
 from vehrecon_jax.commands import SUMMARIES
-from vehrecon_jax.config import (
-    VARIANTS,
-    Config,
-    dumps_toml,
-    energy_weights_overrides,
-    load_config,
-)
-from vehrecon_jax.data.atomic import atomic_write_text
-from vehrecon_jax.data.kitti import KittiDataset
+from vehrecon_jax.config import VARIANTS, Config, energy_weights_overrides, load_config
 from vehrecon_jax.errors import InputError
-from vehrecon_jax.runs.frames import (
-    reconstruct_frame_task,
-)
 
 log = logging.getLogger(__name__)
 
@@ -66,7 +53,7 @@ def register(subparsers) -> None:
         "--detector",
         help="stereo | labels | FILE or DIR of detection files (DIR/<id>.json); default: config's",
     )
-    parser.add_argument("--config", type=Path, help="TOML config (defaults: the paper's values)")
+    parser.add_argument("--config", type=Path, help="TOML config (defaults: see `vehrecon config`)")
     parser.add_argument(
         "--cnn-weights",
         help='CNN weights folder, "shipped" (the package\'s) or "none" (overrides [cnn].weights)',
@@ -128,133 +115,39 @@ def resolve_config(args: argparse.Namespace) -> Config:
     return load_config(args.config, overrides)
 
 
-def _frame_results(args: argparse.Namespace, config: Config, dataset: KittiDataset, todo):
-    """Yields each frame's task result: serially here, or from Dask workers."""
-    if args.workers is None and args.scheduler is None:
-        for frame_id in todo:
-            yield reconstruct_frame_task(dataset.root, frame_id, config, args.out, args.pictures)
-        return
-    from vehrecon_jax.distributed import dask_client, reconstruct_frames_distributed
-
-    if args.workers is not None and args.workers < 1:
-        raise InputError("--workers", f"must be at least 1, got {args.workers}")
-    if not logging.getLogger("vehrecon_jax").isEnabledFor(logging.DEBUG):
-        # the in-process scheduler's connection chatter, unless -v
-        logging.getLogger("distributed").setLevel(logging.WARNING)
-    frames_of_worker: dict[int, list[str]] = {}
-    reconstructors_of_worker: dict[int, int] = {}
-    with dask_client(args.workers, args.scheduler) as client:
-        for result in reconstruct_frames_distributed(
-            client, dataset.root, todo, config, args.out, args.pictures
-        ):
-            if result["ok"]:
-                frames_of_worker.setdefault(result["pid"], []).append(result["frame"])
-                reconstructors_of_worker[result["pid"]] = result["reconstructors"]
-            yield result
-    for pid, frames in sorted(frames_of_worker.items()):
-        log.info(
-            "worker process %d: %d frames (%s), %d Reconstructor(s) built",
-            pid,
-            len(frames),
-            ",".join(sorted(frames)),
-            reconstructors_of_worker[pid],
-        )
-
-
 def run(args: argparse.Namespace) -> int:
     from vehrecon_jax.runs import EXIT_FRAMES_FAILED, EXIT_OK
-    from vehrecon_jax.runs.manifest import frame_done, frame_ids_option
+    from vehrecon_jax.runs.batch import reconstruct_dataset
+    from vehrecon_jax.runs.manifest import frame_ids_option
 
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers", f"must be at least 1, got {args.workers}")
     if args.allow_settings_change and not args.resume:
         raise InputError("--allow-settings-change", "only applies with --resume")
-    config = resolve_config(args)
-    dataset = KittiDataset(args.root)
-    ids = frame_ids_option(args.frames) or dataset.frame_ids()
-    if not ids:
-        raise InputError(dataset.root, "no frames (image_2/*.png) to reconstruct")
-    out: Path = args.out
-    if out.exists() and not out.is_dir():
-        raise InputError(out, "--out names an existing file; it must be a folder")
-    out.mkdir(parents=True, exist_ok=True)
-    fingerprint = _record_settings(out, config, args)
-    todo = [i for i in ids if not (args.resume and frame_done(out, i, fingerprint)[0])]
-    if len(todo) < len(ids):
-        log.info("resuming: %d of %d frames already done", len(ids) - len(todo), len(ids))
-    failures_path = out / "failures.json"
-    recorded = {}
-    if failures_path.is_file():
-        try:
-            recorded = json.loads(failures_path.read_text())
-        except ValueError:
-            recorded = {}
-    # failures.json is the truth for the folder: a frame done (now or before) has no entry
-    recorded = {k: v for k, v in recorded.items() if k not in ids or k in todo}
-
-    def save_failures():
-        atomic_write_text(failures_path, json.dumps(recorded, indent=2, sort_keys=True) + "\n")
-
-    save_failures()
-    failures, done, vehicles, seconds = {}, 0, 0, 0.0
-    results = _frame_results(args, config, dataset, todo)
-    for result in tqdm(results, total=len(todo), desc="frames", unit="frame", disable=None):
-        if not result["ok"]:
-            failures[result["frame"]] = result["problem"]
-            recorded[result["frame"]] = result["problem"]
-        else:
-            done += 1
-            vehicles += result["vehicles"]
-            seconds += result["seconds"]
-            recorded.pop(result["frame"], None)
-        save_failures()
-    failures = {frame_id: failures[frame_id] for frame_id in todo if frame_id in failures}
+    summary = reconstruct_dataset(
+        args.root,
+        args.out,
+        resolve_config(args),
+        frame_ids=frame_ids_option(args.frames),
+        resume=args.resume,
+        allow_settings_change=args.allow_settings_change,
+        pictures=args.pictures,
+        workers=args.workers,
+        scheduler=args.scheduler,
+    )
+    failures = summary.failures
     print(
-        f"{done} frames reconstructed ({vehicles} vehicles, {seconds:.1f} s), "
-        f"{len(ids) - len(todo)} skipped as done, {len(failures)} failed -> {out}"
+        f"{summary.done} frames reconstructed ({summary.vehicles} vehicles, "
+        f"{summary.seconds:.1f} s), {summary.skipped} skipped as done, {len(failures)} failed "
+        f"-> {args.out}"
     )
     for frame_id, problem in failures.items():
         print(f"  failed {frame_id}: {problem}")
     if failures:
         print(
-            f"exit status {EXIT_FRAMES_FAILED}: {len(failures)} of {len(ids)} frames failed "
-            f"(listed in {failures_path})",
+            f"exit status {EXIT_FRAMES_FAILED}: {len(failures)} of {len(summary.frames)} frames "
+            f"failed (listed in {summary.failures_path})",
             file=sys.stderr,
         )
         return EXIT_FRAMES_FAILED
     return EXIT_OK
-
-
-def _record_settings(out: Path, config: Config, args: argparse.Namespace) -> str:
-    """Write OUT/config.toml and OUT/run.json (the settings fingerprint); with --resume, refuse
-    a folder made with other settings unless --allow-settings-change. Returns the id."""
-    from vehrecon_jax.runs.fingerprint import differences, fingerprint_id, run_fingerprint
-
-    components = run_fingerprint(config)
-    fingerprint = fingerprint_id(components)
-    for name in ("config.toml", "run.json", "failures.json"):
-        for stray in out.glob(f".{name}.*.tmp"):  # left by a killed run's atomic writes
-            stray.unlink(missing_ok=True)
-    run_path = out / "run.json"
-    if run_path.is_file():
-        try:
-            previous = json.loads(run_path.read_text())
-        except ValueError:
-            previous = {}
-        if previous.get("fingerprint") not in (None, fingerprint):
-            changed = differences(previous.get("components", {}), components)
-            detail = "; ".join(changed) or "fingerprint differs"
-            if args.resume and not args.allow_settings_change:
-                raise InputError(
-                    out,
-                    f"made with other settings ({detail}); resume with the same settings, "
-                    "write to another --out, or add --allow-settings-change to redo its frames",
-                )
-            log.warning("%s was made with other settings (%s): its frames are redone", out, detail)
-    header = f"# vehrecon run settings; fingerprint {fingerprint} (run.json lists what it covers)\n"
-    atomic_write_text(out / "config.toml", header + dumps_toml(config))
-    atomic_write_text(
-        run_path,
-        json.dumps({"fingerprint": fingerprint, "components": components}, indent=2) + "\n",
-    )
-    return fingerprint
