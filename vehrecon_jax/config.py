@@ -1,7 +1,8 @@
 """Configuration: frozen dataclasses, one section per stage, loaded from TOML and validated.
 
 A config file holds any subset of the sections below; missing keys take the defaults (the
-paper's parameters). Unknown keys and wrongly typed values raise
+paper's parameters, but for the two measured choices the comments of ``[stereo]
+sigma_disparity_px`` and ``[energy] variant`` explain). Unknown keys and wrongly typed values raise
 :class:`~vehrecon_jax.errors.InputError` naming the file and the dotted key, e.g.
 ``full.toml: [smc].n_particles: expected int, got str 'many'``.
 
