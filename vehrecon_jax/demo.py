@@ -64,8 +64,8 @@ def make_demo_dataset(
 
 
 def demo_config(config=None):
-    """The demo's config: the default (the paper's Full with the shipped CNN,
-    ``[cnn] weights = "shipped"``)."""
+    """The demo's config: the package default (the paper's Full energy with the shipped CNN,
+    ``[cnn] weights = "shipped"``, its seeds refined: variant ``full_refine``)."""
     from vehrecon_jax.config import load_config
 
     return config or load_config()

@@ -22,7 +22,7 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--config",
         type=Path,
-        help="TOML config (default: the default config, Full with the shipped CNN)",
+        help="TOML config (default: the package default, Full+refine with the shipped CNN)",
     )
     parser.set_defaults(run=run)
 
