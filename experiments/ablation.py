@@ -179,8 +179,9 @@ def variant_config(variant: str, args: argparse.Namespace):
 def effective_config(config):
     """The config a reconstruction actually runs: the energy section as the pipeline uses it
     (without CNN weights the CNN terms are dropped,
-    :func:`vehrecon_jax.pipeline.energy_config_for`), its terms as an unordered set and the
-    variant name neutralised, everything else unchanged.
+    :func:`vehrecon_jax.pipeline.energy_config_for`), its terms as an unordered set, the sampler
+    as the variant runs it (:attr:`~vehrecon_jax.config.Config.sampler`) and the variant name
+    neutralised, everything else unchanged.
 
     Two variants with equal effective configs run the same terms with the same weights, sampler
     (``refine`` included), detector, shape model, CNN and per-frame seeds; only the order in which
@@ -190,7 +191,8 @@ def effective_config(config):
     energy = energy_config_for(config.energy, has_cnn=config.cnn.enabled)
     terms = tuple(sorted(active_terms(energy)))
     energy = dataclasses.replace(energy, variant="base", terms=terms)
-    return dataclasses.replace(config, energy=energy)
+    # the sampler as the variant runs it (full_refine's refinement) before the name goes
+    return dataclasses.replace(config, energy=energy, smc=config.sampler)
 
 
 def identical_variants(configs: dict) -> dict:
@@ -321,7 +323,7 @@ def variants_table(
         active = " / ".join(", ".join(t) for t in info["active_terms"]) or "-"
         detector = ", ".join(info.get("detector", [])) or "-"
         cnn = ", ".join(info.get("cnn_weights", [])) or "-"
-        refine = " + refine" if configs[variant].smc.refine else ""
+        refine = " + refine" if configs[variant].sampler.refine else ""
         twin = twins.get(variant)
         run = (
             f"identical effective config to {VARIANT_TITLES[twin]}: not rerun, its results"

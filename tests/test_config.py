@@ -19,7 +19,7 @@ def test_defaults_are_the_papers_but_two_measured_choices():
     # beyond the paper (docs/results.md, Part 0d): SGBM's measured sigma_disp (paper: 1 px) and
     # the paper's Full energy with the seeds refined (paper: "full" without refinement)
     assert cfg.stereo.sigma_disparity_px == 0.39
-    assert cfg.energy.variant == "full_refine" and cfg.smc.refine
+    assert cfg.energy.variant == "full_refine" and cfg.sampler.refine and not cfg.smc.refine
     assert cfg.cnn.enabled
 
 

@@ -80,7 +80,13 @@ def test_refinement_follows_the_variant_however_the_config_is_built(variant, tmp
         "experiment file": load_config(CONFIGS / f"{variant}.toml"),
     }
     for how, config in built.items():
-        assert config.smc.refine is refines, how
+        assert config.sampler.refine is refines, how
+    # the default config refines (full_refine): another variant put in its place does not
+    assert Config().sampler.refine
+    assert (
+        dataclasses.replace(Config(), energy=EnergyConfig(variant=variant)).sampler.refine
+        is refines
+    )
     # the benchmark times each variant's sampler through the same rule
     assert suite.smc_for_variant is smc_for_variant
     assert suite.smc_for_variant(SMCConfig(), variant).refine is refines

@@ -196,7 +196,8 @@ class SMCConfig:
     # Beyond the paper: compare each result with itself turned by 180 degrees and keep the
     # lower energy (the turned state is checked, not sampled); false: the sampler's result.
     front_back_check: bool = True
-    # Optional gradient refinement of the final seeds (beyond the paper; off by default).
+    # Gradient refinement of the final seeds (beyond the paper) for any variant; full_refine (the
+    # default variant) refines regardless of this switch (Config.sampler)
     refine: bool = False
     refine_method: str = "adam"  # "adam" | "lbfgs" (both from optax)
     refine_steps: int = 50  # optimiser steps of the refinement
@@ -383,8 +384,9 @@ class DetectConfig:
 def smc_for_variant(smc: SMCConfig, variant: str) -> SMCConfig:
     """The sampler settings ``variant`` runs with: a refining variant turns ``refine`` on.
 
-    The one place of this rule: :class:`Config` applies it however the config is built (TOML,
-    overrides, the constructor), and the benchmark applies it to its per-variant sampler.
+    The one place of this rule: :attr:`Config.sampler` applies it however the config is built
+    (TOML, overrides, the constructor, ``dataclasses.replace``), and the benchmark applies it to
+    its per-variant sampler.
     """
     if variant in REFINING_VARIANTS and not smc.refine:
         return dataclasses.replace(smc, refine=True)
@@ -402,9 +404,14 @@ class Config:
     detect: DetectConfig = DetectConfig()  # section [detect]
     seed: int = 0  # PRNG seed of the sampler: the same seed gives the same result
 
-    def __post_init__(self):
-        # variant = "full_refine" refines even where [smc] refine was left at its default
-        object.__setattr__(self, "smc", smc_for_variant(self.smc, self.energy.variant))
+    @property
+    def sampler(self) -> SMCConfig:
+        """The sampler settings this config runs with: ``[smc]`` with the variant's rule applied
+        (``full_refine`` refines even where ``[smc] refine`` is false; :func:`smc_for_variant`).
+        Read this, not ``smc``, wherever the sampler runs: ``smc.refine`` is the explicit request
+        to refine any variant, so replacing the variant of a config never leaves its refinement
+        behind."""
+        return smc_for_variant(self.smc, self.energy.variant)
 
 
 def _check_type(value: Any, annotation: Any) -> bool:

@@ -19,7 +19,7 @@ def test_config_loads_and_names_its_variant(variant):
     config = load_config(CONFIGS / f"{variant}.toml")
     assert config.energy.variant == variant
     # only Full+refine turns the gradient refinement on
-    assert config.smc.refine is (variant == "full_refine")
+    assert config.sampler.refine is (variant == "full_refine")
 
 
 #: Weights files of ``vehrecon learn-weights`` (tests/experiments/test_learned_weights.py).

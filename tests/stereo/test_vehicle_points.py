@@ -5,7 +5,7 @@ import pytest
 from scipy import ndimage
 
 from tests.stereo.synthetic_scene import RIG, Box, car, render
-from vehrecon_jax.config import SceneConfig
+from vehrecon_jax.config import SceneConfig, StereoConfig
 from vehrecon_jax.errors import InputError
 from vehrecon_jax.stereo.scene_layout import scene_layout_from_disparity
 from vehrecon_jax.stereo.vehicle_points import (
@@ -44,8 +44,10 @@ def test_leaking_ground_and_background_are_removed(layout):
     assert np.all((y >= CAR.y[0] - tol) & (y <= CAR.y[1] + tol))
     assert obs.n_mask_points > len(obs.points)  # something was removed
     assert len(obs.points) > 0.8 * (truth & np.isfinite(scene.disparity)).sum()
+    # sigma_x = Z^2 sigma_disp / (f B), with the default sigma_disp of the layout
+    sigma_disparity = StereoConfig().sigma_disparity_px
     np.testing.assert_allclose(
-        obs.sigma, obs.points[:, 2] ** 2 / (RIG.fx * RIG.baseline), rtol=1e-4
+        obs.sigma, obs.points[:, 2] ** 2 * sigma_disparity / (RIG.fx * RIG.baseline), rtol=1e-4
     )
 
 

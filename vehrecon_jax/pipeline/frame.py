@@ -173,7 +173,7 @@ class Reconstructor:
     def vehicle_terms(self, states: VehicleState, observations) -> list[dict[str, float]]:
         """Unweighted energy terms of each vehicle's state (leading vehicle axis), in one call
         padded to the sampler's buckets."""
-        return vehicle_terms(self._terms_fn, states, observations, self.config.smc)
+        return vehicle_terms(self._terms_fn, states, observations, self.config.sampler)
 
     def total_energy(self, terms: dict[str, float]) -> float:
         """The weighted total of one vehicle's unweighted terms (this energy's weights)."""
@@ -263,14 +263,14 @@ class Reconstructor:
                 initials,
                 observations,
                 self.energy_fn,
-                config.smc,
+                config.sampler,
                 variable_axes=OBSERVATION_VARIABLE_AXES,
                 pad_values=OBSERVATION_PAD_VALUES,
             )
             result = jax.device_get(result)
             terms = self.vehicle_terms(result.estimate, observations)
             turned = [False] * len(observations)
-            if config.smc.front_back_check:
+            if config.sampler.front_back_check:
                 result, terms, turned = turn_if_lower(
                     result,
                     terms,

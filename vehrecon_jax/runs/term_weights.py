@@ -212,7 +212,7 @@ def make_terms_fn(reconstructor):
     from vehrecon_jax.inference.batching import stack_observations
     from vehrecon_jax.state import VehicleState
 
-    model, cfg, smc = reconstructor.model, reconstructor.energy_config, reconstructor.config.smc
+    model, cfg, smc = reconstructor.model, reconstructor.energy_config, reconstructor.config.sampler
     names = active_terms(cfg)
 
     def stacked(state, obs):
