@@ -45,7 +45,7 @@ def test_two_dask_workers_give_the_serial_outputs(four_frames, tmp_path, capsys,
     serial, spread = tmp_path / "serial", tmp_path / "dask"
     assert _reconstruct(root, config, serial) == 0
     capsys.readouterr()
-    caplog.set_level(logging.INFO, logger="vehrecon_jax.commands.reconstruct")
+    caplog.set_level(logging.INFO, logger="vehrecon_jax.runs.batch")
     assert _reconstruct(root, config, spread, "--workers", "2") == 0
     assert "4 frames reconstructed" in capsys.readouterr().out
     n_vehicles = 0

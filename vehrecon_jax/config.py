@@ -65,7 +65,8 @@ class StereoConfig:
     # sigma_disp of the paper's error propagation. Paper: 1 px (its assumption for ELAS on KITTI);
     # default: SGBM's 0.39 px measured on the rendered learning scenes (docs/results.md, Part
     # 0d; experiments/disparity_noise.py measures it on a root with ground-truth disparity and
-    # vehicle masks); experiments/configs/calibration/sigma_disparity_paper.toml sets the paper's
+    # vehicle masks); experiments/configs/calibration/sigma_disparity_paper.toml sets the paper's.
+    # Also the tolerance (with 0.25 m of depth) of the ground seen under detected vehicles
     sigma_disparity_px: float = 0.39
     max_depth_m: float = 80.0  # points farther away (disparity below fB/80 ~ 5 px) are dropped
 

@@ -136,3 +136,29 @@ def test_cnn_for_other_types_is_mapped_to_the_shape_models_types_by_name():
 
     with pytest.raises(InputError, match="CNN types"):
         Reconstructor(Config(), cnn=UnmappableCNN())
+
+
+def test_the_pipeline_runs_the_variants_sampler(monkeypatch, demo_root):  # noqa: F811
+    """The sampler is given ``Config.sampler``: the default variant (full_refine) refines even
+    with ``[smc] refine`` false, another variant does not (the sampler itself is not run)."""
+    from vehrecon_jax.pipeline import frame as frame_module
+
+    class Stop(Exception):
+        pass
+
+    seen = []
+
+    def capture(key, initials, observations, energy_fn, config, **kwargs):
+        seen.append(config)
+        raise Stop
+
+    monkeypatch.setattr(frame_module, "infer_vehicles", capture)
+    frame = KittiDataset(demo_root.parent).frame("000000")
+    left, right = frame.load_stereo()
+    model = load_shape_model()
+    for overrides, refines in (({}, True), ({"energy": {"variant": "base_s_p_o"}}, False)):
+        config = load_config(overrides={**overrides, "smc": SMALL_SMC})
+        assert config.smc.refine is False
+        with pytest.raises(Stop):
+            Reconstructor(config, model=model).reconstruct_frame(left, right, frame.load_calib())
+        assert seen[-1].refine is refines and seen[-1] == config.sampler

@@ -104,8 +104,9 @@ def render_scene_crops(
     registrations: Path | None = None,
     resume: bool = False,
     progress: bool = True,
-) -> tuple[int, int]:
-    """Renders the shards of ``out`` that are missing; returns (crops written, shards written).
+) -> tuple[int, int, float]:
+    """Renders the shards of ``out`` that are missing; returns (crops written, shards written,
+    seconds of rendering, after the meshes' registration).
 
     Args:
       out: the data set's folder (created).
@@ -205,5 +206,6 @@ def render_scene_crops(
         if pool is not None:
             pool.close()
             pool.join()
-    log.info("%d crops in %d shards, %.0f s", n_crops, len(todo), time.perf_counter() - started)
-    return n_crops, len(todo)
+    elapsed = time.perf_counter() - started
+    log.info("%d crops in %d shards, %.0f s", n_crops, len(todo), elapsed)
+    return n_crops, len(todo), elapsed

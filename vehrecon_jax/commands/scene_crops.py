@@ -24,7 +24,6 @@ renders template vehicles only); their keypoints are their vertices, a type the 
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 from vehrecon_jax.commands import SUMMARIES
@@ -88,17 +87,25 @@ def run(args: argparse.Namespace) -> int:
     from vehrecon_jax.cnn.scene_crop_dataset import render_scene_crops
     from vehrecon_jax.cnn.scene_crops import SceneCropSettings
 
-    if args.crop_size < 16 or args.crop_size % 16:
-        raise InputError("--crop-size", f"must be a multiple of 16, got {args.crop_size}")
+    # the argument checks in the order the command always made them (the library repeats the
+    # count checks for its other callers)
     if not args.cad and args.templates is None:
         raise InputError("--cad", "give CAD mesh folders, --templates SEED, or both")
+    for flag, value in (
+        ("--frames", args.frames),
+        ("--workers", args.workers),
+        ("--frames-per-shard", args.frames_per_shard),
+    ):
+        if value < 1:
+            raise InputError(flag, f"must be >= 1, got {value}")
+    if args.crop_size < 16 or args.crop_size % 16:
+        raise InputError("--crop-size", f"must be a multiple of 16, got {args.crop_size}")
     settings = SceneCropSettings(
         crop_size=args.crop_size,
         randomise=not args.no_randomise,
         depth_channel=args.depth_channel,
     )
-    started = time.perf_counter()
-    n_crops, n_shards = render_scene_crops(
+    n_crops, n_shards, elapsed = render_scene_crops(
         args.out,
         list(args.cad),
         args.templates,
@@ -112,6 +119,5 @@ def run(args: argparse.Namespace) -> int:
         resume=args.resume,
         progress=not args.quiet,
     )
-    elapsed = time.perf_counter() - started
     print(f"{n_crops} new crops in {n_shards} shards ({elapsed:.0f} s): {args.out}")
     return 0
