@@ -42,6 +42,11 @@ ASSETS = {
     "cnn_narrow_scene": AssetTerms(
         NON_COMMERCIAL, "cnn_narrow_scene.md", "CNN on rendered street scenes of CAD meshes"
     ),
+    "detector_verifier.json": AssetTerms(
+        NON_COMMERCIAL,
+        "detector_verifier.md",
+        "learned check of the stereo detector's clusters (opt-in)",
+    ),
     "cnn_narrow_scene_templates": AssetTerms(
         NON_COMMERCIAL,
         "cnn_narrow_scene_templates.md",

@@ -369,6 +369,9 @@ class DetectConfig:
     min_box_height_px: float = 15.0  # image boxes lower than this are dropped [px]
     min_box_width_m: float = 0.4  # box width at the cluster's depth (rejects poles, signs)
     max_box_height_m: float = 2.4  # box height at the cluster's depth (rejects poles, signs)
+    # learned check of the stereo detector's clusters (beyond the paper; detect/verifier.py):
+    # "" (off), "shipped" (vehrecon_jax/assets/detector_verifier.json) or a path
+    verifier: str = ""
 
     def __post_init__(self):
         if not self.source:
@@ -380,6 +383,18 @@ class DetectConfig:
             raise ValueError("need 0 < min_length_m < max_length_m")
         _positive("bev_cell_m", self.bev_cell_m)
         _positive("max_depth_m", self.max_depth_m)
+
+
+SHIPPED_VERIFIER = Path(__file__).parent / "assets" / "detector_verifier.json"
+
+
+def verifier_path(detect: DetectConfig) -> Path | None:
+    """The verifier file of ``[detect] verifier`` ("shipped": :data:`SHIPPED_VERIFIER`), or None
+    when it is off."""
+    name = detect.verifier.strip()
+    if not name or name.lower() == "none":
+        return None
+    return SHIPPED_VERIFIER if name.lower() == "shipped" else Path(name)
 
 
 def smc_for_variant(smc: SMCConfig, variant: str) -> SMCConfig:

@@ -53,3 +53,19 @@ def test_learned_on_the_learning_part_only(variant, shared_data):
     assert not used & held_out
     assert used <= learn
     assert report["vehicles"] >= 50
+
+
+def test_detector_verifier_learned_on_the_learning_part_only(shared_data):
+    """The shipped detector verifier's scenes show learning meshes only (its provenance)."""
+    from vehrecon_jax.config import SHIPPED_VERIFIER
+    from vehrecon_jax.detect.stereo_detector import CLUSTER_FEATURES
+    from vehrecon_jax.detect.verifier import ClusterVerifier
+
+    verifier = ClusterVerifier.load(SHIPPED_VERIFIER)
+    assert verifier.feature_names == CLUSTER_FEATURES
+    split = load_script("cad_split").split_models(list_cad_models(shared_data / "cad"))
+    learn = {e.model_id for e in split["learn"]}
+    held_out = {e.model_id for e in split["benchmark"]}
+    used = set(verifier.provenance["cad_models"])
+    assert used and used <= learn and not used & held_out
+    assert verifier.provenance["vehicle_detections"] >= 100

@@ -21,6 +21,9 @@ class Detection:
       score: confidence in [0, 1] (higher is more certain).
       label: class name ("Car", "Van", ...).
       source: where it came from ("stereo", "labels", or a file path), for messages.
+      features: the stereo detector's description of its cluster
+        (:data:`~vehrecon_jax.detect.stereo_detector.CLUSTER_FEATURES`, in that order), read by
+        the learned verifier (:mod:`~vehrecon_jax.detect.verifier`); empty for other sources.
     """
 
     box: tuple[float, float, float, float]
@@ -28,6 +31,7 @@ class Detection:
     score: float = 1.0
     label: str = "Car"
     source: str = ""
+    features: tuple[float, ...] = ()
 
     def __post_init__(self):
         box = tuple(float(v) for v in self.box)

@@ -50,6 +50,23 @@ from vehrecon_jax.stereo.ground_plane import OBJECT
 
 DEFAULT_DETECT = DetectConfig()  # frozen, so a shared default is safe
 
+#: What the detector records of each kept cluster (``Detection.features``, in this order): the
+#: footprint's length and width [m], the points' height percentiles 5 / 50 / 95 above the road
+#: [m], log10 of the point count, the median depth [m], the box's width and height at that depth
+#: [m], and the fraction of the box's pixels in the mask.
+CLUSTER_FEATURES = (
+    "length_m",
+    "width_m",
+    "height_p05_m",
+    "height_p50_m",
+    "height_p95_m",
+    "log10_points",
+    "median_depth_m",
+    "box_width_m",
+    "box_height_m",
+    "mask_fill",
+)
+
 
 def _footprint(cells: np.ndarray, cell_m: float) -> tuple[float, float]:
     """(length, width) of the minimum-area rectangle around the cells (each a full square)."""
@@ -151,8 +168,16 @@ def detect_vehicles(
         footprint = np.zeros(shape, dtype=bool)
         footprint[cell[members, 0], cell[members, 1]] = True
         mask_points = all_objects[footprint[all_cell[:, 0], all_cell[:, 1]]]
+        heights = np.percentile(height[indices[members]], [5, 50, 95])
         detection = _detection_of_cluster(
-            cloud, frame, rig, indices[members], mask_points, image_shape, config
+            cloud,
+            frame,
+            rig,
+            indices[members],
+            mask_points,
+            image_shape,
+            config,
+            (length, width, *map(float, heights)),
         )
         if detection is not None:
             detections.append(detection)
@@ -160,7 +185,7 @@ def detect_vehicles(
 
 
 def _detection_of_cluster(
-    cloud, frame, rig, members, mask_points, image_shape, config
+    cloud, frame, rig, members, mask_points, image_shape, config, shape_features
 ) -> Detection | None:
     pixels = cloud.pixels[np.union1d(members, mask_points)]
     mask = np.zeros(image_shape, dtype=np.uint8)
@@ -190,4 +215,15 @@ def _detection_of_cluster(
     if (box[3] - box[1]) * median_depth / rig.fy > config.max_box_height_m:
         return None
     score = float(1.0 - np.exp(-members.size / (4.0 * config.min_cluster_points)))
-    return Detection(box=box, mask=mask, score=score, label="Car", source="stereo")
+    box_w, box_h = box[2] - box[0], box[3] - box[1]
+    features = (
+        *shape_features,
+        float(np.log10(members.size)),
+        median_depth,
+        box_w * median_depth / rig.fx,
+        box_h * median_depth / rig.fy,
+        float(mask.sum()) / max((box_w + 1) * (box_h + 1), 1.0),
+    )
+    return Detection(
+        box=box, mask=mask, score=score, label="Car", source="stereo", features=features
+    )

@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from vehrecon_jax.config import Config, DetectConfig, SceneConfig
+from vehrecon_jax.config import Config, DetectConfig, SceneConfig, verifier_path
 from vehrecon_jax.data.kitti import Label
 from vehrecon_jax.detect.detection import Detection
 from vehrecon_jax.detect.under_vehicle import ground_under_vehicles
@@ -45,7 +45,13 @@ def detect(
     if source == "stereo":
         from vehrecon_jax.detect.stereo_detector import detect_vehicles
 
-        return detect_vehicles(layout, rig, config)
+        detections = detect_vehicles(layout, rig, config)
+        path = verifier_path(config)
+        if path is None:
+            return detections
+        from vehrecon_jax.detect.verifier import load_verifier, verify
+
+        return verify(detections, load_verifier(path))
     if source == "labels":
         if labels is None:
             raise InputError(None, "detector 'labels' needs the frame's label_2 file")

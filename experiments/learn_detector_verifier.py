@@ -1,0 +1,114 @@
+"""Learn the stereo detector's verifier (:mod:`vehrecon_jax.detect.verifier`) on rendered
+scenes of the learning meshes only (issue 17).
+
+    python experiments/learn_detector_verifier.py --root SCENES [--held-out split.json] \\
+        --out vehrecon_jax/assets/detector_verifier.json [--min-precision 0.9]
+
+Every frame runs the scene layout and the stereo detector without verifier; each detection is a
+vehicle when it has a partner among the frame's labelled vehicles at IoU >= 0.5 (the one-to-one
+pairing of the pose tables). The logistic regression is fitted on the first frames and its
+threshold chosen on the last ``--val-fraction`` of them: the lowest with the wanted precision
+there. ``--held-out`` (the ``split.json`` of ``experiments/cad_split.py``) refuses scenes that
+show a held-out mesh.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from vehrecon_jax.config import load_config
+from vehrecon_jax.data.kitti import KittiDataset
+from vehrecon_jax.detect.stereo_detector import CLUSTER_FEATURES, detect_vehicles
+from vehrecon_jax.detect.verifier import choose_threshold, fit_verifier
+from vehrecon_jax.eval.detector import VEHICLE_TYPES
+from vehrecon_jax.eval.matching import match_by_iou
+from vehrecon_jax.runs.term_weights import check_split, scene_models
+from vehrecon_jax.stereo.scene_layout import scene_layout
+
+
+def labelled_detections(root: Path, config, frames: int | None):
+    """(frame id per row, features (N, F), is_vehicle (N,)) of the detector on ``root``."""
+    dataset = KittiDataset(root)
+    ids, rows, vehicle = [], [], []
+    for frame in tqdm([f for f in dataset.frames() if f.has_labels][:frames], unit="frame"):
+        left, right = frame.load_stereo()
+        rig = frame.load_calib().rig
+        layout = scene_layout(left, right, rig, config.stereo, config.scene)
+        detections = detect_vehicles(layout, rig, config.detect)
+        labels = [x for x in frame.load_labels() if x.type.lower() in VEHICLE_TYPES]
+        boxes = np.array([d.box for d in detections], dtype=np.float64).reshape(-1, 4)
+        gt = np.array([x.bbox for x in labels], dtype=np.float64).reshape(-1, 4)
+        matched = {d for d, _, _ in match_by_iou(boxes, gt, 0.5)}
+        for index, detection in enumerate(detections):
+            ids.append(frame.id)
+            rows.append(detection.features)
+            vehicle.append(index in matched)
+    return ids, np.array(rows, dtype=np.float64), np.array(vehicle, dtype=bool)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--root", type=Path, required=True, help="rendered learning scenes")
+    parser.add_argument("--out", type=Path, required=True, help="the verifier JSON")
+    parser.add_argument("--held-out", type=Path, help="split.json: refuse held-out meshes")
+    parser.add_argument("--frames", type=int, help="the first N frames (default: all)")
+    parser.add_argument("--min-precision", type=float, default=0.9)
+    parser.add_argument("--val-fraction", type=float, default=0.25)
+    parser.add_argument("--l2", type=float, default=1.0, help="L2 penalty of the weights")
+    args = parser.parse_args(argv)
+    if args.held_out is not None:
+        check_split(args.root, args.held_out)
+    config = load_config()
+    ids, features, vehicle = labelled_detections(args.root, config, args.frames)
+    frame_ids = sorted(set(ids))
+    n_val = max(1, int(round(args.val_fraction * len(frame_ids))))
+    val_frames = set(frame_ids[-n_val:])
+    val = np.array([i in val_frames for i in ids])
+    models = scene_models(args.root)
+    provenance = {
+        "command": " ".join(["python", "experiments/learn_detector_verifier.py", *sys.argv[1:]]),
+        "root": str(args.root),
+        "frames": len(frame_ids),
+        "fit_frames": len(frame_ids) - n_val,
+        "threshold_frames": n_val,
+        "detections": int(len(vehicle)),
+        "vehicle_detections": int(vehicle.sum()),
+        "cad_models": sorted({m for f in frame_ids for m in models.get(f, [])}),
+        "min_precision": args.min_precision,
+        "l2": args.l2,
+    }
+    verifier = fit_verifier(features[~val], vehicle[~val], CLUSTER_FEATURES, args.l2, provenance)
+    p_val = verifier.probability(features[val])
+    threshold = choose_threshold(p_val, vehicle[val], args.min_precision)
+    kept = p_val >= threshold
+    provenance.update(
+        threshold_set={
+            "kept": int(kept.sum()),
+            "of": int(val.sum()),
+            "precision_before": float(vehicle[val].mean()),
+            "precision_after": float(vehicle[val][kept].mean()) if kept.any() else None,
+            "vehicles_kept": f"{int((kept & vehicle[val]).sum())} of {int(vehicle[val].sum())}",
+        }
+    )
+    verifier = verifier._replace(threshold=threshold, provenance=provenance)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    verifier.save(args.out)
+    print(f"threshold {threshold:.3f}: {provenance['threshold_set']}")
+    for name, w, w2 in zip(
+        CLUSTER_FEATURES,
+        verifier.weights[: len(CLUSTER_FEATURES)],
+        verifier.weights[len(CLUSTER_FEATURES) :],
+        strict=True,
+    ):
+        print(f"  {name:16s} {w:+.3f} {w2:+.3f}")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,70 @@
+"""The cluster verifier: the fit separates what is separable, the threshold gives the asked
+precision (by hand), the file round-trips, and detections are rescored and filtered."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vehrecon_jax.detect.detection import Detection
+from vehrecon_jax.detect.verifier import (
+    ClusterVerifier,
+    choose_threshold,
+    fit_verifier,
+    load_verifier,
+    verify,
+)
+from vehrecon_jax.errors import InputError
+
+NAMES = ("length_m", "height_p95_m")
+
+
+def _data(seed=0):
+    rng = np.random.default_rng(seed)
+    cars = np.column_stack([rng.normal(4.2, 0.4, 60), rng.normal(1.5, 0.1, 60)])
+    hedges = np.column_stack([rng.normal(2.0, 0.3, 60), rng.normal(1.0, 0.1, 60)])
+    return np.concatenate([cars, hedges]), np.r_[np.ones(60, bool), np.zeros(60, bool)]
+
+
+def test_fit_separates_separable_classes():
+    features, vehicle = _data()
+    verifier = fit_verifier(features, vehicle, NAMES, l2=0.1)
+    p = verifier.probability(features)
+    assert p.shape == (120,) and np.all((p >= 0) & (p <= 1))
+    assert np.mean((p > 0.5) == vehicle) > 0.97
+    assert verifier.provenance["converged"]
+
+
+def test_threshold_by_hand():
+    p = np.array([0.9, 0.8, 0.7, 0.6, 0.5])
+    y = np.array([True, True, False, True, False])
+    # precisions from the top: 1, 1, 2/3, 3/4, 3/5
+    assert choose_threshold(p, y, 0.75) == 0.6
+    assert choose_threshold(p, y, 1.0) == 0.8
+    assert choose_threshold(p, np.zeros(5, bool), 0.5) == 0.9
+
+
+def test_file_round_trip_and_verify(tmp_path):
+    features, vehicle = _data(1)
+    verifier = fit_verifier(features, vehicle, NAMES)._replace(threshold=0.5)
+    path = tmp_path / "v.json"
+    verifier.save(path)
+    again = load_verifier(path)
+    np.testing.assert_allclose(again.probability(features), verifier.probability(features))
+    car = Detection((0, 0, 10, 10), score=0.1, source="stereo", features=(4.3, 1.5))
+    hedge = Detection((20, 0, 30, 10), score=0.9, source="stereo", features=(1.9, 1.0))
+    box = Detection((40, 0, 50, 10), score=0.2, source="file")  # no features: passes
+    kept = verify([car, hedge, box], again)
+    assert [d.box[0] for d in kept] == [0.0, 40.0]
+    assert kept[0].score == pytest.approx(float(again.probability(np.array([[4.3, 1.5]]))[0]))
+    with pytest.raises(InputError, match="cluster features"):
+        verify([Detection((0, 0, 1, 1), features=(1.0,))], again)
+
+
+def test_bad_files_are_named(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    with pytest.raises(InputError, match="not a detector verifier"):
+        ClusterVerifier.load(bad)
+    with pytest.raises(InputError, match="not found"):
+        load_verifier(tmp_path / "missing.json")
