@@ -3,6 +3,8 @@ duplicates, and the devkit's AP on a perfect and on an empty detector."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -67,3 +69,39 @@ def test_perfect_and_empty_detectors():
     assert empty["by_overlap"]["0.5"]["recall_percent"]["easy"] == 0.0
     assert empty["by_overlap"]["0.5"]["precision_percent"] is None
     assert empty["by_overlap"]["0.5"]["ap_r40"]["easy"] == 0.0
+
+
+def _run_json(folder, frame_id, vehicle_boxes, skipped_boxes, with_skipped_boxes=True):
+    document = {
+        "vehicles": [{"detection_box": list(b), "detection_score": 0.9} for b in vehicle_boxes],
+        "skipped_detections": [
+            {
+                "index": k,
+                "reason": "no points",
+                **({"box": list(b), "score": 0.2} if with_skipped_boxes else {}),
+            }
+            for k, b in enumerate(skipped_boxes)
+        ],
+    }
+    (folder / "json").mkdir(parents=True, exist_ok=True)
+    (folder / "json" / f"{frame_id}.json").write_text(json.dumps(document))
+
+
+def test_a_runs_detector_boxes_are_read_back(tmp_path):
+    from vehrecon_jax.data.kitti import write_labels
+    from vehrecon_jax.eval.detector import run_detector_frames
+
+    gt = tmp_path / "gt"
+    (gt / "label_2").mkdir(parents=True)
+    write_labels(gt / "label_2" / "000000.txt", [EASY, HARD])
+    write_labels(gt / "label_2" / "000001.txt", [EASY])
+    pred = tmp_path / "pred"
+    assert run_detector_frames(pred, gt) is None  # no json/ folder
+    _run_json(pred, "000000", [EASY.bbox], [HARD.bbox])  # 000001 has no json: all missed
+    frames = run_detector_frames(pred, gt)
+    assert [len(f.boxes) for f in frames] == [2, 0]
+    np.testing.assert_allclose(frames[0].scores, [0.9, 0.2])
+    report = detector_report(frames)
+    assert report["by_overlap"]["0.5"]["recall_percent"]["hard"] == pytest.approx(200 / 3)
+    _run_json(pred, "000000", [EASY.bbox], [HARD.bbox], with_skipped_boxes=False)
+    assert run_detector_frames(pred, gt) is None  # an older run: skipped boxes unknown

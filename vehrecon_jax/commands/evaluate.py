@@ -150,10 +150,18 @@ def run(args: argparse.Namespace) -> int:
     results["settings"]["gt"] = str(args.gt)
     if args.split:
         results["settings"]["split"] = str(args.split)
+    from vehrecon_jax.eval.detector import detector_report, detector_table, run_detector_frames
+
+    detector_frames = run_detector_frames(args.pred, args.gt, frames)
+    if detector_frames is not None:
+        results["detector"] = detector_report(detector_frames)
     if args.json:
         atomic_write_text(args.json, json.dumps(results, indent=2, allow_nan=False) + "\n")
     print(devkit_text(results["devkit"]))
     print(markdown_report(results), end="")
+    if detector_frames is not None:
+        print("\n### The detector's boxes, before fitting (IoU with the labelled vehicles)\n")
+        print(detector_table(results["detector"]))
     for line in few_objects_warnings(results["devkit"]):
         print(f"warning: {line}", file=sys.stderr)
     if args.plots:

@@ -21,7 +21,9 @@ pose tables) at each overlap threshold; then
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -169,3 +171,43 @@ def detector_table(report: dict) -> str:
             ]
         )
     return table(header, rows)
+
+
+def run_detector_frames(
+    pred_dir: str | Path, gt_root: str | Path, frames: Sequence[str] | None = None
+) -> list[DetectorFrame] | None:
+    """The detector's boxes of a ``vehrecon reconstruct`` run, from ``OUT/json/<id>.json``
+    (every fitted vehicle's ``detection_box`` and score, and the boxes of the detections that
+    were skipped for want of points), paired with the labels of ``gt_root``; None when the run
+    has no such files or they predate the skipped boxes (runs before 2026-12-21)."""
+    from vehrecon_jax.data.kitti import read_labels
+    from vehrecon_jax.eval.kitti_results import resolve_label_root
+
+    json_dir = Path(pred_dir) / "json"
+    if not json_dir.is_dir():
+        return None
+    label_dir = resolve_label_root(gt_root) / "label_2"
+    ids = sorted(p.stem for p in label_dir.glob("*.txt")) if frames is None else list(frames)
+    out = []
+    for frame_id in ids:
+        path = json_dir / f"{frame_id}.json"
+        labels = read_labels(label_dir / f"{frame_id}.txt")
+        if not path.is_file():
+            out.append(DetectorFrame(np.zeros((0, 4)), np.zeros(0), labels))
+            continue
+        document = json.loads(path.read_text())
+        boxes = [v["detection_box"] for v in document.get("vehicles", [])]
+        scores = [v["detection_score"] for v in document.get("vehicles", [])]
+        for skipped in document.get("skipped_detections", []):
+            if "box" not in skipped:
+                return None
+            boxes.append(skipped["box"])
+            scores.append(skipped["score"])
+        out.append(
+            DetectorFrame(
+                np.array(boxes, dtype=np.float64).reshape(-1, 4),
+                np.array(scores, dtype=np.float64),
+                labels,
+            )
+        )
+    return out

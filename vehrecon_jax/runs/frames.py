@@ -108,7 +108,15 @@ def write_frame_outputs(
             "offset_m": float(result.layout.ground.plane.offset),
         },
         "vehicles": [e.to_json() for e in result.estimates],
-        "skipped_detections": [{"index": i, "reason": r} for i, r in result.skipped],
+        "skipped_detections": [
+            {
+                "index": i,
+                "reason": r,
+                "box": list(result.detections[i].box),
+                "score": result.detections[i].score,
+            }
+            for i, r in result.skipped
+        ],
         "timings": timings,
     }
     atomic_write_text(json_path, json.dumps(document, indent=2) + "\n")
