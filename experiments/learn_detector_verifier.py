@@ -15,6 +15,7 @@ show a held-out mesh.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -60,10 +61,13 @@ def main(argv=None) -> int:
     parser.add_argument("--min-precision", type=float, default=0.9)
     parser.add_argument("--val-fraction", type=float, default=0.25)
     parser.add_argument("--l2", type=float, default=1.0, help="L2 penalty of the weights")
+    parser.add_argument(
+        "--config", type=Path, help="TOML config (its [detect] rules make the candidates)"
+    )
     args = parser.parse_args(argv)
     if args.held_out is not None:
         check_split(args.root, args.held_out)
-    config = load_config()
+    config = load_config(args.config)
     ids, features, vehicle = labelled_detections(args.root, config, args.frames)
     frame_ids = sorted(set(ids))
     n_val = max(1, int(round(args.val_fraction * len(frame_ids))))
@@ -81,6 +85,11 @@ def main(argv=None) -> int:
         "cad_models": sorted({m for f in frame_ids for m in models.get(f, [])}),
         "min_precision": args.min_precision,
         "l2": args.l2,
+        "detect_rules": {
+            k: v
+            for k, v in dataclasses.asdict(config.detect).items()
+            if k not in ("source", "label_types", "verifier")
+        },
     }
     verifier = fit_verifier(features[~val], vehicle[~val], CLUSTER_FEATURES, args.l2, provenance)
     p_val = verifier.probability(features[val])

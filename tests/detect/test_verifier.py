@@ -68,3 +68,32 @@ def test_bad_files_are_named(tmp_path):
         ClusterVerifier.load(bad)
     with pytest.raises(InputError, match="not found"):
         load_verifier(tmp_path / "missing.json")
+
+
+def test_rules_the_verifier_was_learned_with_are_compared():
+    from vehrecon_jax.config import DetectConfig
+    from vehrecon_jax.detect.verifier import rules_differ
+
+    features, vehicle = _data(2)
+    verifier = fit_verifier(
+        features, vehicle, NAMES, provenance={"detect_rules": {"max_depth_m": 50.0}}
+    )
+    assert rules_differ(verifier, DetectConfig(max_depth_m=50.0)) == []
+    assert rules_differ(verifier, DetectConfig()) == ["max_depth_m: 50.0 -> 40.0"]
+    assert rules_differ(verifier._replace(provenance={}), DetectConfig()) == []
+
+
+def test_the_shipped_verifier_goes_with_the_verified_config():
+    from pathlib import Path
+
+    from vehrecon_jax.config import SHIPPED_VERIFIER, load_config
+    from vehrecon_jax.detect.stereo_detector import CLUSTER_FEATURES
+    from vehrecon_jax.detect.verifier import rules_differ
+
+    config = load_config(
+        Path(__file__).resolve().parents[2] / "experiments/configs/detector/verified.toml"
+    )
+    verifier = load_verifier(SHIPPED_VERIFIER)
+    assert config.detect.verifier == "shipped" and verifier.feature_names == CLUSTER_FEATURES
+    assert rules_differ(verifier, config.detect) == []
+    assert 0.0 < verifier.threshold < 1.0

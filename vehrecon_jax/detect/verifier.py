@@ -166,6 +166,19 @@ def choose_threshold(probabilities, is_vehicle, min_precision: float = 0.9) -> f
     return float(p[order][ok[-1]])
 
 
+def rules_differ(verifier: ClusterVerifier, config) -> list[str]:
+    """The ``[detect]`` rules (``config``, a ``DetectConfig``) that differ from those the
+    verifier's candidates were made with (its provenance's ``detect_rules``), as
+    ``"name: learned -> now"``; empty when they agree or the verifier does not record them."""
+    learned = verifier.provenance.get("detect_rules") or {}
+    now = dataclasses.asdict(config)
+    return [
+        f"{k}: {v} -> {now[k]}"
+        for k, v in sorted(learned.items())
+        if k in now and json.loads(json.dumps(now[k])) != v
+    ]
+
+
 def verify(detections: Sequence[Detection], verifier: ClusterVerifier) -> list[Detection]:
     """The detections the verifier keeps, each scored by its probability, by decreasing score.
     Detections without features (other sources) pass unchanged."""
