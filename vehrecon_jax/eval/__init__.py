@@ -15,6 +15,8 @@ Modules, one concept each:
 - :mod:`~vehrecon_jax.eval.shape`: bounding-box dimension errors, Velodyne-to-surface RMSE,
   keypoint RMSE.
 - :mod:`~vehrecon_jax.eval.vehicle_type`: top-k type accuracy and score statistics.
+- :mod:`~vehrecon_jax.eval.detector`: the detector's own boxes: recall by level, precision,
+  duplicates, 2D AP.
 - :mod:`~vehrecon_jax.eval.kitti_results`: a prediction folder against a KITTI-layout root, one
   summary per difficulty; :mod:`~vehrecon_jax.eval.tables` prints it as Markdown.
 """
