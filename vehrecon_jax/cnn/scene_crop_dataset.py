@@ -91,6 +91,29 @@ def _run_shard(task):
     return _JOB(task)
 
 
+def check_request(
+    cad: Sequence[Path],
+    template_seed: int | None,
+    frames: int,
+    workers: int,
+    frames_per_shard: int,
+    crop_size: int,
+) -> None:
+    """Raises InputError for a request :func:`render_scene_crops` cannot serve (no vehicles, a
+    count below 1, a crop size that is not a multiple of 16), naming the command-line flag."""
+    if not cad and template_seed is None:
+        raise InputError("--cad", "give CAD mesh folders, --templates SEED, or both")
+    for name, value in (
+        ("--frames", frames),
+        ("--workers", workers),
+        ("--frames-per-shard", frames_per_shard),
+    ):
+        if value < 1:
+            raise InputError(name, f"must be >= 1, got {value}")
+    if crop_size < 16 or crop_size % 16:
+        raise InputError("--crop-size", f"must be a multiple of 16, got {crop_size}")
+
+
 def render_scene_crops(
     out: Path,
     cad: Sequence[Path],
@@ -120,23 +143,15 @@ def render_scene_crops(
       registrations: the CAD registration cache (default ``out/cad_keypoints``).
       resume: keep the shards of an earlier run with the same settings.
     Raises:
-      InputError: bad counts, unknown mesh types, ``out`` not a folder, an existing data set
-        without ``resume`` or with other settings.
+      InputError: the request (:func:`check_request`), unknown mesh types, ``out`` not a
+        folder, an existing data set without ``resume`` or with other settings.
     """
     from tqdm import tqdm
 
     from vehrecon_jax.cnn.scene_crops import shard_path
     from vehrecon_jax.data.atomic import atomic_write_text
 
-    if not cad and template_seed is None:
-        raise InputError("--cad", "give CAD mesh folders, --templates SEED, or both")
-    for name, value in (
-        ("--frames", frames),
-        ("--workers", workers),
-        ("--frames-per-shard", frames_per_shard),
-    ):
-        if value < 1:
-            raise InputError(name, f"must be >= 1, got {value}")
+    check_request(cad, template_seed, frames, workers, frames_per_shard, settings.crop_size)
     library = vehicle_library(cad, template_seed)
     unknown = sorted({m.fine_type for m in library if m.source} - set(type_names))
     if unknown:

@@ -27,7 +27,6 @@ import argparse
 from pathlib import Path
 
 from vehrecon_jax.commands import SUMMARIES
-from vehrecon_jax.errors import InputError
 
 
 def register(subparsers) -> None:
@@ -84,22 +83,13 @@ def _type_names(args) -> tuple[str, ...]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vehrecon_jax.cnn.scene_crop_dataset import render_scene_crops
+    from vehrecon_jax.cnn.scene_crop_dataset import check_request, render_scene_crops
     from vehrecon_jax.cnn.scene_crops import SceneCropSettings
 
-    # the argument checks in the order the command always made them (the library repeats the
-    # count checks for its other callers)
-    if not args.cad and args.templates is None:
-        raise InputError("--cad", "give CAD mesh folders, --templates SEED, or both")
-    for flag, value in (
-        ("--frames", args.frames),
-        ("--workers", args.workers),
-        ("--frames-per-shard", args.frames_per_shard),
-    ):
-        if value < 1:
-            raise InputError(flag, f"must be >= 1, got {value}")
-    if args.crop_size < 16 or args.crop_size % 16:
-        raise InputError("--crop-size", f"must be a multiple of 16, got {args.crop_size}")
+    # checked before the shape model is loaded for the type names, as the command always did
+    check_request(
+        args.cad, args.templates, args.frames, args.workers, args.frames_per_shard, args.crop_size
+    )
     settings = SceneCropSettings(
         crop_size=args.crop_size,
         randomise=not args.no_randomise,

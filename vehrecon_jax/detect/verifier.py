@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import logging
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple
@@ -28,6 +29,8 @@ import numpy as np
 from vehrecon_jax.data.atomic import atomic_write_text
 from vehrecon_jax.detect.detection import Detection
 from vehrecon_jax.errors import InputError
+
+log = logging.getLogger(__name__)
 
 
 class ClusterVerifier(NamedTuple):
@@ -97,6 +100,22 @@ def load_verifier(path: Path) -> ClusterVerifier:
     if not Path(path).is_file():
         raise InputError(path, "detector verifier not found ([detect] verifier)")
     return ClusterVerifier.load(path)
+
+
+@functools.lru_cache(maxsize=8)
+def verifier_for(path: Path, config) -> ClusterVerifier:
+    """The verifier of ``path`` for the ``[detect]`` rules ``config``: loaded once, and a warning
+    logged once when it was learned on the candidates of other rules (:func:`rules_differ`)."""
+    verifier = load_verifier(path)
+    changed = rules_differ(verifier, config)
+    if changed:
+        log.warning(
+            "%s was learned on the candidates of other [detect] rules (%s): its scores may not "
+            "mean what they did there",
+            path,
+            ", ".join(changed),
+        )
+    return verifier
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:

@@ -122,6 +122,20 @@ class FrameObjects(NamedTuple):
             ).reshape(-1, 7),
         )
 
+    @classmethod
+    def from_boxes(cls, boxes, scores, kind: str = "Car") -> FrameObjects:
+        """Detections known by box and score only (no orientation: alpha -10, so no AOS)."""
+        scores = np.asarray(scores, dtype=np.float64).reshape(-1)
+        n = len(scores)
+        return cls(
+            types=(kind,) * n,
+            boxes=np.asarray(boxes, dtype=np.float64).reshape(-1, 4),
+            alpha=np.full(n, -10.0),
+            truncation=np.zeros(n),
+            occlusion=np.zeros(n, np.int64),
+            scores=scores,
+        )
+
     @property
     def count(self) -> int:
         return len(self.types)

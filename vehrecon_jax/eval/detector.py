@@ -106,17 +106,7 @@ def detector_report(
     "ap_r40": {d: %}}, ...}}``.
     """
     ground_truth = [FrameObjects.from_labels(f.labels) for f in frames]
-    detections = [
-        FrameObjects(
-            types=("Car",) * len(np.asarray(f.scores).reshape(-1)),
-            boxes=np.asarray(f.boxes, dtype=np.float64).reshape(-1, 4),
-            alpha=np.full(len(np.asarray(f.scores).reshape(-1)), -10.0),
-            truncation=np.zeros(len(np.asarray(f.scores).reshape(-1))),
-            occlusion=np.zeros(len(np.asarray(f.scores).reshape(-1)), np.int64),
-            scores=np.asarray(f.scores, dtype=np.float64).reshape(-1),
-        )
-        for f in frames
-    ]
+    detections = [FrameObjects.from_boxes(f.boxes, f.scores) for f in frames]
     report = {
         "frames": len(frames),
         "detections": int(sum(d.count for d in detections)),

@@ -4,7 +4,6 @@ scene layout, the detector, the vehicles' points, the free-space grid the positi
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -21,8 +20,6 @@ from vehrecon_jax.stereo.vehicle_points import (
     VehicleObservation,
     extract_vehicle_points,
 )
-
-log = logging.getLogger(__name__)
 
 
 def frame_layout(left, right, rig: StereoRig, config: Config, disparity=None) -> SceneLayout:
@@ -52,18 +49,9 @@ def detect(
         path = verifier_path(config)
         if path is None:
             return detections
-        from vehrecon_jax.detect.verifier import load_verifier, rules_differ, verify
+        from vehrecon_jax.detect.verifier import verifier_for, verify
 
-        verifier = load_verifier(path)
-        changed = rules_differ(verifier, config)
-        if changed:
-            log.warning(
-                "%s was learned on the candidates of other [detect] rules (%s): its scores "
-                "may not mean what they did there",
-                path,
-                ", ".join(changed),
-            )
-        return verify(detections, verifier)
+        return verify(detections, verifier_for(path, config))
     if source == "labels":
         if labels is None:
             raise InputError(None, "detector 'labels' needs the frame's label_2 file")
