@@ -2,14 +2,17 @@
 scenes of the learning meshes only (issue 17).
 
     python experiments/learn_detector_verifier.py --root SCENES [--held-out split.json] \\
-        --out vehrecon_jax/assets/detector_verifier.json [--min-precision 0.9]
+        --out vehrecon_jax/assets/detector_verifier.json [--min-precision 0.9] \\
+        [--config RULES.toml] [--threshold-root MORE_SCENES] [--drop-features a,b]
 
 Every frame runs the scene layout and the stereo detector without verifier; each detection is a
 vehicle when it has a partner among the frame's labelled vehicles at IoU >= 0.5 (the one-to-one
 pairing of the pose tables). The logistic regression is fitted on the first frames and its
-threshold chosen on the last ``--val-fraction`` of them: the lowest with the wanted precision
-there. ``--held-out`` (the ``split.json`` of ``experiments/cad_split.py``) refuses scenes that
-show a held-out mesh.
+threshold chosen on the last ``--val-fraction`` of them (and on every frame of
+``--threshold-root``, if given): the lowest with the wanted precision there. ``--held-out``
+(the ``split.json`` of ``experiments/cad_split.py``) refuses scenes that show a held-out mesh.
+``--drop-features`` leaves features out of the regression (the shipped verifier does not read
+``box_width_m``: see ``data_cards/detector_verifier.md``).
 """
 
 from __future__ import annotations
@@ -64,11 +67,32 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--config", type=Path, help="TOML config (its [detect] rules make the candidates)"
     )
+    parser.add_argument(
+        "--threshold-root",
+        type=Path,
+        help="more rendered learning scenes whose detections join the last --val-fraction "
+        "frames for choosing the threshold (more frames, a steadier precision)",
+    )
+    parser.add_argument(
+        "--drop-features",
+        default="",
+        help="comma-separated CLUSTER_FEATURES the verifier must not read (e.g. box_width_m, "
+        "which depends on the car's heading to the camera)",
+    )
     args = parser.parse_args(argv)
+    dropped = [n.strip() for n in args.drop_features.split(",") if n.strip()]
+    unknown = sorted(set(dropped) - set(CLUSTER_FEATURES))
+    if unknown:
+        parser.error(f"--drop-features: unknown {unknown} (known: {', '.join(CLUSTER_FEATURES)})")
+    names = tuple(n for n in CLUSTER_FEATURES if n not in dropped)
+    columns = [CLUSTER_FEATURES.index(n) for n in names]
     if args.held_out is not None:
         check_split(args.root, args.held_out)
+        if args.threshold_root is not None:
+            check_split(args.threshold_root, args.held_out)
     config = load_config(args.config)
     ids, features, vehicle = labelled_detections(args.root, config, args.frames)
+    features = features.reshape(len(vehicle), len(CLUSTER_FEATURES))[:, columns]
     frame_ids = sorted(set(ids))
     n_val = max(1, int(round(args.val_fraction * len(frame_ids))))
     val_frames = set(frame_ids[-n_val:])
@@ -85,23 +109,37 @@ def main(argv=None) -> int:
         "cad_models": sorted({m for f in frame_ids for m in models.get(f, [])}),
         "min_precision": args.min_precision,
         "l2": args.l2,
+        "dropped_features": dropped,
         "detect_rules": {
             k: v
             for k, v in dataclasses.asdict(config.detect).items()
             if k not in ("source", "label_types", "verifier")
         },
     }
-    verifier = fit_verifier(features[~val], vehicle[~val], CLUSTER_FEATURES, args.l2, provenance)
+    verifier = fit_verifier(features[~val], vehicle[~val], names, args.l2, provenance)
     p_val = verifier.probability(features[val])
-    threshold = choose_threshold(p_val, vehicle[val], args.min_precision)
+    y_val = vehicle[val]
+    if args.threshold_root is not None:
+        extra_ids, extra, extra_vehicle = labelled_detections(args.threshold_root, config, None)
+        extra = extra.reshape(len(extra_vehicle), len(CLUSTER_FEATURES))[:, columns]
+        p_val = np.concatenate([p_val, verifier.probability(extra)])
+        y_val = np.concatenate([y_val, extra_vehicle])
+        provenance.update(
+            threshold_root=str(args.threshold_root),
+            threshold_root_frames=len(set(extra_ids)),
+            threshold_root_cad_models=sorted(
+                {m for f in set(extra_ids) for m in scene_models(args.threshold_root).get(f, [])}
+            ),
+        )
+    threshold = choose_threshold(p_val, y_val, args.min_precision)
     kept = p_val >= threshold
     provenance.update(
         threshold_set={
             "kept": int(kept.sum()),
-            "of": int(val.sum()),
-            "precision_before": float(vehicle[val].mean()),
-            "precision_after": float(vehicle[val][kept].mean()) if kept.any() else None,
-            "vehicles_kept": f"{int((kept & vehicle[val]).sum())} of {int(vehicle[val].sum())}",
+            "of": int(len(y_val)),
+            "precision_before": float(y_val.mean()),
+            "precision_after": float(y_val[kept].mean()) if kept.any() else None,
+            "vehicles_kept": f"{int((kept & y_val).sum())} of {int(y_val.sum())}",
         }
     )
     verifier = verifier._replace(threshold=threshold, provenance=provenance)
@@ -109,9 +147,9 @@ def main(argv=None) -> int:
     verifier.save(args.out)
     print(f"threshold {threshold:.3f}: {provenance['threshold_set']}")
     for name, w, w2 in zip(
-        CLUSTER_FEATURES,
-        verifier.weights[: len(CLUSTER_FEATURES)],
-        verifier.weights[len(CLUSTER_FEATURES) :],
+        names,
+        verifier.weights[: len(names)],
+        verifier.weights[len(names) :],
         strict=True,
     ):
         print(f"  {name:16s} {w:+.3f} {w2:+.3f}")

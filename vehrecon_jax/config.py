@@ -16,6 +16,7 @@ type and defaults; only the pipeline, the command line and the benchmark read a 
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import types
 import typing
@@ -366,9 +367,19 @@ class DetectConfig:
     split_length_m: float = 5.5  # longer clusters are cut at their deepest valley
     # cut where the point profile falls below this times the lower peak
     split_valley_ratio: float = 0.25
+    # wider clusters (two cars side by side) are cut across, the same way; inf: never
+    split_width_m: float = math.inf
     min_box_height_px: float = 15.0  # image boxes lower than this are dropped [px]
     min_box_width_m: float = 0.4  # box width at the cluster's depth (rejects poles, signs)
     max_box_height_m: float = 2.4  # box height at the cluster's depth (rejects poles, signs)
+    # cells with at least min_cell_points object points higher than this [m] are structure
+    # (walls, trunks, poles) and not clustered; inf keeps them (the rules before issue 17)
+    structure_height_m: float = math.inf
+    # ... when at least this fraction of the cell's object points lie that high
+    structure_min_fraction: float = 0.0
+    # the mask takes the cluster cells' object points up to its top (95th percentile) plus this
+    # [m]; inf takes them at any height (a canopy above a car then stretches its box)
+    mask_top_margin_m: float = math.inf
     # learned check of the stereo detector's clusters (beyond the paper; detect/verifier.py):
     # "" (off), "shipped" (vehrecon_jax/assets/detector_verifier.json) or a path
     verifier: str = ""

@@ -3,6 +3,7 @@ from __future__ import annotations
 import pytest
 
 from tests.stereo.synthetic_scene import CAMERA_HEIGHT, RIG, Box, car, render
+from vehrecon_jax.config import DetectConfig
 from vehrecon_jax.detect.detection import box_iou, mask_box
 from vehrecon_jax.detect.stereo_detector import detect_vehicles
 from vehrecon_jax.stereo.scene_layout import scene_layout_from_disparity
@@ -37,6 +38,43 @@ def test_two_cars_parked_nose_to_tail_are_split():
     scene = render([car(2.5, 9.0), car(2.5, 13.8)])
     detections = detect_vehicles(scene_layout_from_disparity(scene.disparity, RIG), RIG)
     assert len(detections) == 2
+
+
+def _best_iou(boxes, config, target=0):
+    scene = render(boxes)
+    detections = detect_vehicles(scene_layout_from_disparity(scene.disparity, RIG), RIG, config)
+    truth = tuple(float(v) for v in mask_box(scene.instance == target))
+    return max((box_iou(d.box, truth) for d in detections), default=0.0), len(detections)
+
+
+def test_structure_cells_free_a_car_parked_against_a_tall_wall():
+    """A 3 m wall 0.1 m beside the car joins its cluster, whose roof is then the wall's (no
+    detection); with the structure test the wall's cells drop out and the car is boxed alone."""
+    wall = Box((3.5, 3.8), (CAMERA_HEIGHT - 3.0, CAMERA_HEIGHT), (14.0, 30.0))
+    street = [car(2.5, 20.0), wall]
+    assert _best_iou(street, DetectConfig()) == (0.0, 0)
+    iou, count = _best_iou(street, DetectConfig(structure_height_m=2.0, structure_min_fraction=0.2))
+    assert iou > 0.95 and count == 1
+
+
+def test_a_canopy_above_the_car_stays_out_of_its_mask():
+    """Points 2.6-2.95 m up over the car's footprint (a low canopy) stretch its mask upwards
+    until the box is too tall for a car; capped at the cluster's top + 0.3 m they do not."""
+    canopy = Box((1.0, 4.0), (CAMERA_HEIGHT - 2.95, CAMERA_HEIGHT - 2.6), (9.0, 13.0))
+    street = [car(2.5, 11.0), canopy]
+    assert _best_iou(street, DetectConfig())[0] < 0.5
+    assert _best_iou(street, DetectConfig(mask_top_margin_m=0.3))[0] > 0.95
+
+
+def test_two_cars_side_by_side_are_cut_across():
+    """Two cars 0.4 m apart side by side make one cluster 4 m wide (too wide for a car: no
+    detection); cut across at the one empty bin between them, each car is boxed."""
+    street = [car(0.8, 12.0), car(3.0, 12.0)]
+    assert _best_iou(street, DetectConfig()) == (0.0, 0)
+    config = DetectConfig(split_width_m=3.4)
+    for target in (0, 1):
+        iou, count = _best_iou(street, config, target)
+        assert count == 2 and iou > 0.9
 
 
 def test_empty_street_has_no_detections():

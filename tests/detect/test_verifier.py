@@ -54,11 +54,25 @@ def test_file_round_trip_and_verify(tmp_path):
     car = Detection((0, 0, 10, 10), score=0.1, source="stereo", features=(4.3, 1.5))
     hedge = Detection((20, 0, 30, 10), score=0.9, source="stereo", features=(1.9, 1.0))
     box = Detection((40, 0, 50, 10), score=0.2, source="file")  # no features: passes
-    kept = verify([car, hedge, box], again)
+    kept = verify([car, hedge, box], again, NAMES)
     assert [d.box[0] for d in kept] == [0.0, 40.0]
     assert kept[0].score == pytest.approx(float(again.probability(np.array([[4.3, 1.5]]))[0]))
     with pytest.raises(InputError, match="cluster features"):
-        verify([Detection((0, 0, 1, 1), features=(1.0,))], again)
+        verify([Detection((0, 0, 1, 1), features=(1.0,))], again, NAMES)
+
+
+def test_a_verifier_reads_its_own_features_by_name():
+    """A verifier of fewer features than the detector records picks its columns by name, in its
+    own order; one that reads a feature the detector does not record is refused."""
+    features, vehicle = _data(3)
+    verifier = fit_verifier(features[:, ::-1], vehicle, NAMES[::-1])._replace(threshold=0.0)
+    recorded = ("box_width_m", *NAMES)  # the detector records one more, first
+    detection = Detection((0, 0, 10, 10), source="stereo", features=(99.0, 4.3, 1.5))
+    (kept,) = verify([detection], verifier, recorded)
+    expected = verifier.probability(np.array([[1.5, 4.3]]))[0]
+    assert kept.score == pytest.approx(float(expected))
+    with pytest.raises(InputError, match="does not record"):
+        verify([detection], verifier, ("box_width_m", "length_m", "width_m"))
 
 
 def test_bad_files_are_named(tmp_path):
@@ -94,6 +108,9 @@ def test_the_shipped_verifier_goes_with_the_verified_config():
         Path(__file__).resolve().parents[2] / "experiments/configs/detector/verified.toml"
     )
     verifier = load_verifier(SHIPPED_VERIFIER)
-    assert config.detect.verifier == "shipped" and verifier.feature_names == CLUSTER_FEATURES
+    assert config.detect.verifier == "shipped"
+    # box_width_m is left out: it grows with the car's heading to the camera, and the rendered
+    # learning scenes hold few crossing cars (a crossing car's box is as wide as a wall's)
+    assert verifier.feature_names == tuple(n for n in CLUSTER_FEATURES if n != "box_width_m")
     assert rules_differ(verifier, config.detect) == []
     assert 0.0 < verifier.threshold < 1.0

@@ -12,11 +12,19 @@ detector stands in for it (an external Mask R-CNN's output can still be read, se
    on the occupancy dilated by one cell, which bridges the one-cell gaps that pixel sampling
    leaves in surfaces seen at grazing angles (a closing would erode such one-cell-wide lines
    away); each point takes the component of its own, undilated cell.
+   Optionally (``structure_height_m`` finite; off by default) cells where at least
+   ``structure_min_fraction`` of the object points (any height) lie higher than
+   ``structure_height_m`` are structure -- walls, hedges, trunks, poles -- and are not
+   occupied, so a car parked against a wall is not clustered with it (a wall so near that its
+   top leaves the image still joins the car).
 3. Splitting: vehicles parked in a row along a curb touch in the bird's-eye view once stereo
    noise smears their ends. A cluster longer than ``split_length_m`` is cut where the profile of
    its points along its main axis (0.2 m bins, 3-bin smoothing) has its deepest minimum, provided
    that minimum is below ``split_valley_ratio`` times the lower of the two peaks beside it and
    each part is at least ``min_length_m`` long; parts are split again (up to 3 levels).
+   Optionally (``split_width_m`` finite) a cluster whose footprint is wider than that (two cars
+   side by side) is cut the same way across, along whichever principal axis gives the more even
+   cut, on the unsmoothed profile (the gap between them can be a single empty bin).
 4. Vehicle-size test per cluster: the minimum-area rectangle of its cells (OpenCV
    ``minAreaRect``) must be ``min_length_m <= length <= max_length_m`` and
    ``width <= max_width_m``; the 95th percentile of the points' heights (the roof) must lie in
@@ -30,7 +38,9 @@ detector stands in for it (an external Mask R-CNN's output can still be read, se
 5. Mask and box: the pixels of every OBJECT point (any height up to the scene's
    ``object_max_height_m``) whose bird's-eye cell is one of the cluster's cells -- this brings
    back the wheels and lower body below the height band of step 1 -- closed and hole-filled in
-   the image (stereo leaves holes in windows and textureless paint); the box is the mask's
+   the image (stereo leaves holes in windows and textureless paint); with ``mask_top_margin_m``
+   finite only points up to the cluster's top plus that margin (a canopy or wall above the car
+   would stretch its box beyond a car's height); the box is the mask's
    extent, its bottom lowered to the image row where the cluster's footprint meets the road.
 
 The score is ``1 - exp(-n / (4 min_cluster_points))`` of the cluster's point count ``n``: a
@@ -75,35 +85,60 @@ def _footprint(cells: np.ndarray, cell_m: float) -> tuple[float, float]:
     return max(a, b) * cell_m, min(a, b) * cell_m
 
 
-def _main_axis(xy: np.ndarray) -> np.ndarray:
+def _axes(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(main, minor) axis of the points' spread in the ground plane."""
     centred = xy - xy.mean(axis=0)
     _, vectors = np.linalg.eigh(centred.T @ centred)
-    return vectors[:, -1]
+    return vectors[:, -1], vectors[:, 0]
 
 
-def _split_cluster(xy: np.ndarray, members: np.ndarray, config: DetectConfig, depth: int):
-    """Recursively cuts a too-long cluster at its deepest valley (step 3 of the module doc)."""
-    if depth == 0 or members.size < 2 * config.min_cluster_points:
-        return [members]
-    along = xy[members] @ _main_axis(xy[members])
+def _valley_cut(along: np.ndarray, members: np.ndarray, config: DetectConfig, smooth_bins: int):
+    """The two parts of ``members`` either side of the deepest valley of their profile
+    ``along`` one axis (0.2 m bins, a running mean of ``smooth_bins``), or None when no valley
+    is deep enough (step 3 of the module doc)."""
     start, stop = along.min(), along.max()
-    if stop - start <= config.split_length_m:
-        return [members]
     bin_m = 0.2
     n_bins = int(np.ceil((stop - start) / bin_m)) + 1
     profile = np.bincount(((along - start) / bin_m).astype(np.int64), minlength=n_bins)
-    smooth = np.convolve(profile, np.ones(3) / 3.0, mode="same")
+    smooth = np.convolve(profile, np.ones(smooth_bins) / smooth_bins, mode="same")
     margin = int(np.ceil(config.min_length_m / bin_m))
     if n_bins <= 2 * margin:
-        return [members]
+        return None
     interior = np.arange(margin, n_bins - margin)
     cut = interior[np.argmin(smooth[interior])]
     peak = min(smooth[:cut].max(), smooth[cut + 1 :].max())
     if smooth[cut] >= config.split_valley_ratio * peak:
-        return [members]
+        return None
     position = start + (cut + 0.5) * bin_m
-    parts = (members[along < position], members[along >= position])
-    return [piece for part in parts for piece in _split_cluster(xy, part, config, depth - 1)]
+    return members[along < position], members[along >= position]
+
+
+def _split_cluster(xy: np.ndarray, members: np.ndarray, config: DetectConfig, depth: int):
+    """Recursively cuts a too-long (or too-wide) cluster at its deepest valley (step 3)."""
+    if depth == 0 or members.size < 2 * config.min_cluster_points:
+        return [members]
+    main, minor = _axes(xy[members])
+    along = xy[members] @ main
+    if along.max() - along.min() > config.split_length_m:
+        parts = _valley_cut(along, members, config, smooth_bins=3)
+        if parts is not None:
+            return [
+                piece for part in parts for piece in _split_cluster(xy, part, config, depth - 1)
+            ]
+    if np.isfinite(config.split_width_m):
+        cells = np.unique(np.floor(xy[members] / config.bev_cell_m).astype(np.int64), axis=0)
+        if _footprint(cells, config.bev_cell_m)[1] > config.split_width_m:
+            # wider than any car: two side by side. Their gap can be one empty bin (the
+            # bridging joins gaps of up to two cells), which a running mean would fill, so this
+            # cut reads the unsmoothed profile, along whichever axis cuts more evenly
+            cuts = [_valley_cut(xy[members] @ axis, members, config, 1) for axis in (main, minor)]
+            cuts = [c for c in cuts if c is not None]
+            if cuts:
+                parts = max(cuts, key=lambda c: min(c[0].size, c[1].size))
+                return [
+                    piece for part in parts for piece in _split_cluster(xy, part, config, depth - 1)
+                ]
+    return [members]
 
 
 def detect_vehicles(
@@ -133,10 +168,6 @@ def detect_vehicles(
     counts = np.zeros(shape, dtype=np.int32)
     np.add.at(counts, (cell[:, 0], cell[:, 1]), 1)
     occupied = counts >= config.min_cell_points
-    bridged = ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool))
-    components, n_components = ndimage.label(bridged, structure=np.ones((3, 3), dtype=bool))
-    point_component = components[cell[:, 0], cell[:, 1]]
-    point_component[~occupied[cell[:, 0], cell[:, 1]]] = 0  # points of sparse cells: noise
     image_shape = cloud.image_shape
     # every object point (all heights) in the same bird's-eye grid, for the masks of step 5
     all_objects = np.flatnonzero(
@@ -148,6 +179,21 @@ def detect_vehicles(
     ).astype(np.int64)
     in_grid = np.all((all_cell >= 0) & (all_cell < np.array(shape)), axis=1)
     all_objects, all_cell = all_objects[in_grid], all_cell[in_grid]
+    if np.isfinite(config.structure_height_m):
+        # step 2a: cells reaching above any vehicle's roof are walls, trunks or poles
+        high = height[all_objects] > config.structure_height_m
+        structure = np.zeros(shape, dtype=np.int32)
+        np.add.at(structure, (all_cell[high, 0], all_cell[high, 1]), 1)
+        column = np.zeros(shape, dtype=np.int32)
+        np.add.at(column, (all_cell[:, 0], all_cell[:, 1]), 1)
+        occupied &= ~(
+            (structure >= config.min_cell_points)
+            & (structure >= config.structure_min_fraction * column)
+        )
+    bridged = ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool))
+    components, n_components = ndimage.label(bridged, structure=np.ones((3, 3), dtype=bool))
+    point_component = components[cell[:, 0], cell[:, 1]]
+    point_component[~occupied[cell[:, 0], cell[:, 1]]] = 0  # points of sparse cells: noise
     clusters = []
     for label in range(1, n_components + 1):
         members = np.flatnonzero(point_component == label)
@@ -168,6 +214,9 @@ def detect_vehicles(
         footprint = np.zeros(shape, dtype=bool)
         footprint[cell[members, 0], cell[members, 1]] = True
         mask_points = all_objects[footprint[all_cell[:, 0], all_cell[:, 1]]]
+        if np.isfinite(config.mask_top_margin_m):
+            # a canopy or wall above the cluster's cells is not part of the vehicle's mask
+            mask_points = mask_points[height[mask_points] <= top + config.mask_top_margin_m]
         heights = np.percentile(height[indices[members]], [5, 50, 95])
         detection = _detection_of_cluster(
             cloud,

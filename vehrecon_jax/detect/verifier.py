@@ -198,21 +198,41 @@ def rules_differ(verifier: ClusterVerifier, config) -> list[str]:
     ]
 
 
-def verify(detections: Sequence[Detection], verifier: ClusterVerifier) -> list[Detection]:
+def feature_columns(verifier: ClusterVerifier, names: Sequence[str]) -> np.ndarray:
+    """Indices into a detection's features (named ``names``) of the features the verifier
+    reads, in its order; an :class:`InputError` names those it reads and ``names`` lacks."""
+    missing = [n for n in verifier.feature_names if n not in names]
+    if missing:
+        raise InputError(
+            "detector verifier", f"reads features the detector does not record: {missing}"
+        )
+    return np.array([list(names).index(n) for n in verifier.feature_names], dtype=np.int64)
+
+
+def verify(
+    detections: Sequence[Detection],
+    verifier: ClusterVerifier,
+    names: Sequence[str] | None = None,
+) -> list[Detection]:
     """The detections the verifier keeps, each scored by its probability, by decreasing score.
-    Detections without features (other sources) pass unchanged."""
+    ``names`` are the names of the detections' features (default the stereo detector's
+    :data:`~vehrecon_jax.detect.stereo_detector.CLUSTER_FEATURES`); the verifier reads its own
+    subset of them by name. Detections without features (other sources) pass unchanged."""
+    if names is None:
+        from vehrecon_jax.detect.stereo_detector import CLUSTER_FEATURES as names
+    columns = feature_columns(verifier, names)
     kept = []
     for detection in detections:
         if not detection.features:
             kept.append(detection)
             continue
-        if len(detection.features) != len(verifier.feature_names):
+        if len(detection.features) != len(names):
             raise InputError(
                 detection.source or "detection",
-                f"{len(detection.features)} cluster features, the verifier reads "
-                f"{len(verifier.feature_names)}",
+                f"{len(detection.features)} cluster features, the detector records {len(names)}",
             )
-        probability = float(verifier.probability(np.asarray(detection.features)[None])[0])
+        row = np.asarray(detection.features, dtype=np.float64)[columns]
+        probability = float(verifier.probability(row[None])[0])
         if probability >= verifier.threshold:
             kept.append(dataclasses.replace(detection, score=probability))
     return sorted(kept, key=lambda d: -d.score)
