@@ -136,3 +136,26 @@ def test_markdown_and_plots_are_generated_from_the_results(results, tmp_path):
     written = write_plots(results, tmp_path)
     assert sorted(p.name for p in written) == sorted(PLOTS.values())
     assert all(p.stat().st_size > 1000 for p in written)
+
+
+def test_frame_stages_time_layout_and_both_detectors(results):
+    frame = results["frame"]
+    assert frame["frames"] == 1 and frame["image_shape"] == [375, 1242]
+    for stage in (frame["scene_layout_s"], *frame["detection_s"].values()):
+        assert _positive_finite(stage["median"]) and stage["max"] >= stage["median"]
+        assert len(stage["per_frame"]) == 1
+    assert set(frame["detection_s"]) == {"stereo", "stereo_verified"}
+    # the rendered frame holds 2-4 vehicles: the detectors find some, the verifier drops, never adds
+    assert 0 < frame["detections"]["stereo_verified"] <= frame["detections"]["stereo"]
+    target = results["targets"]["detection_seconds_per_frame"]
+    assert target["measured"] == frame["detection_s"]["stereo_verified"]["max"]
+
+
+def test_verified_detect_config_is_the_shipped_rules():
+    from pathlib import Path
+
+    from vehrecon_jax.benchmark.frame_stages import verified_detect_config
+    from vehrecon_jax.config import load_config
+
+    path = Path(__file__).resolve().parents[2] / "experiments/configs/detector/verified.toml"
+    assert verified_detect_config() == load_config(path).detect

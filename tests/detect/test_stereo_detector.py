@@ -112,3 +112,45 @@ def test_real_frames(kitti_data):
     ]
     found = {k for k, box in enumerate(parked) for d in detections if box_iou(d.box, box) >= 0.5}
     assert len(found) >= 5
+
+
+@pytest.mark.shared
+@pytest.mark.slow
+def test_real_frames_verified(kitti_data):
+    """The verified detector (experiments/configs/detector/verified.toml) keeps the crossing car
+    of 000046 (a verifier reading box width dropped it: a crossing car's box is as wide as a
+    wall's) and boxes five parked cars of stereo_rcnn_demo, each once, and nothing else."""
+    from pathlib import Path
+
+    from vehrecon_jax.config import load_config
+    from vehrecon_jax.data.kitti import read_calib, read_labels, read_stereo_pair
+    from vehrecon_jax.pipeline import stages
+
+    config = load_config(
+        Path(__file__).resolve().parents[2] / "experiments/configs/detector/verified.toml"
+    )
+
+    def detections_of(root, frame):
+        left, right = read_stereo_pair(root / f"image_2/{frame}.png", root / f"image_3/{frame}.png")
+        rig = read_calib(root / f"calib/{frame}.txt").rig
+        layout = stages.frame_layout(left, right, rig, config)
+        return stages.detect(layout, rig, config.detect, None, image_shape=left.shape[:2])
+
+    root = kitti_data / "stereo2015_000046"
+    reference = read_labels(root / "ref_detection/000046_10.txt")[0].bbox
+    assert max(box_iou(d.box, reference) for d in detections_of(root, "000046_10")) >= 0.7
+
+    detections = detections_of(kitti_data / "stereo_rcnn_demo", "000000")
+    parked = [  # as in test_real_frames, read off image_2 by eye
+        (826, 185, 1241, 374),
+        (735, 185, 905, 308),
+        (685, 180, 770, 255),
+        (647, 178, 690, 212),
+        (670, 178, 720, 225),
+        (470, 181, 541, 235),
+    ]
+    partners = [
+        [k for k, box in enumerate(parked) if box_iou(d.box, box) >= 0.5] for d in detections
+    ]
+    found = [k for p in partners for k in p[:1]]
+    assert len(set(found)) >= 5 and len(found) == len(set(found)) == len(detections)

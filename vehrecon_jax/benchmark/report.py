@@ -335,6 +335,38 @@ def _memory_lines(results: dict, plots_dir: str | None) -> list[str]:
 
 
 #: The blocks of :func:`render_section`, in order; each ``(results, plots_dir) -> lines``.
+def _frame_stage_lines(results: dict, plots_dir: str | None) -> list[str]:
+    """Scene layout and detection per frame (``frame``), when measured."""
+    frame = results.get("frame")
+    if not frame:
+        return []
+    layout, detect = frame["scene_layout_s"], frame["detection_s"]
+    height, width = frame["image_shape"]
+    rows = [
+        ["scene layout (SGBM disparity, points, ground, free space)", layout],
+        ["stereo detector (default rules)", detect["stereo"]],
+        [
+            "stereo detector, verified (`experiments/configs/detector/verified.toml`)",
+            detect["stereo_verified"],
+        ],
+    ]
+    return [
+        "### A frame's front stages",
+        "",
+        f"On {frame['frames']} rendered frames of the embedded default ({width} x {height}, "
+        f"template vehicles; `vehrecon_jax/benchmark/frame_stages.py`), median of "
+        f"{frame['repeats']} calls per frame; detections over the frames: "
+        f"{frame['detections']['stereo']} default, {frame['detections']['stereo_verified']} "
+        "verified.",
+        "",
+        *table_lines(
+            ["stage", "median s per frame", "slowest frame s"],
+            [[name, f"{t['median']:.3f}", f"{t['max']:.3f}"] for name, t in rows],
+        ),
+        "",
+    ]
+
+
 SECTIONS = (
     _run_lines,
     _target_lines,
@@ -345,6 +377,7 @@ SECTIONS = (
     _scaling_section,
     _profile_section,
     _memory_lines,
+    _frame_stage_lines,
 )
 
 

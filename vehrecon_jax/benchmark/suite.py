@@ -14,6 +14,8 @@ Stable keys (``docs/benchmarks.md`` is generated from them):
   and their fraction of the measured FP32 ``jnp.dot`` rate of the same run;
 - ``scaling.points`` / ``scaling.faces`` (3D term) and ``scaling.vehicles`` (seconds per frame);
 - ``profile.*``: sub-part timings that say what limits a term or a variant;
+- ``frame.*``: scene layout and detection per frame on rendered KITTI-size frames
+  (:mod:`~vehrecon_jax.benchmark.frame_stages`);
 - ``memory.*``, ``machine``, ``command``, ``targets`` (the issue's must-show figures, measured).
 """
 
@@ -65,6 +67,12 @@ TARGETS = (
         1.0,
         "max",
     ),
+    (
+        "detection_seconds_per_frame",
+        "Stereo detector with its verifier, seconds per frame (slowest frame; issue 17)",
+        1.0,
+        "max",
+    ),
 )
 
 
@@ -98,6 +106,9 @@ class BenchSettings:
     reference_max_particles: int = 5
     trimesh_particles: int = 20
     matmul_n: int = 2048
+    # scene layout and detection timed on rendered frames (benchmark/frame_stages.py)
+    frame_stage_frames: int = 3
+    frame_stage_repeats: int = 3
     seed: int = 0
 
     @classmethod
@@ -137,6 +148,8 @@ class BenchSettings:
             position_window_sweep=(4,),
             vehicles_sweep=(1, 2),
             broadcast_particles=4,
+            frame_stage_frames=1,
+            frame_stage_repeats=1,
             reference_budget_s=0.0,
             reference_max_particles=1,
             trimesh_particles=2,
@@ -580,6 +593,10 @@ def _targets(results: dict) -> dict:
         "smc_full_long_schedule_seconds_per_vehicle": variants.get("full", {})
         .get("long_schedule", {})
         .get("seconds_per_vehicle"),
+        "detection_seconds_per_frame": results.get("frame", {})
+        .get("detection_s", {})
+        .get("stereo_verified", {})
+        .get("max"),
     }
     out = {}
     for key, description, threshold, kind in TARGETS:
@@ -612,6 +629,7 @@ def run_benchmark(
     command: str = "",
     smc: bool = True,
     scaling: bool = True,
+    frame_stages: bool = True,
 ) -> dict:
     """Runs everything; returns the JSON-ready result (see the module docstring for the keys)."""
     settings = settings or BenchSettings()
@@ -645,6 +663,13 @@ def run_benchmark(
     results["profile"] = bench_profile(workload, settings, cfg, terms, variants)
     if scaling:
         results["scaling"] = bench_scaling(model, settings, cfg, energy_fns)
+    if frame_stages:
+        from vehrecon_jax.benchmark.frame_stages import bench_frame_stages
+
+        _log("frame stages: scene layout and detection on rendered frames")
+        results["frame"] = bench_frame_stages(
+            settings.frame_stage_frames, settings.frame_stage_repeats
+        )
     results["memory"] = {
         "peak_rss_bytes": peak_rss_bytes(),
         "rss_end_bytes": current_rss_bytes(),

@@ -41,6 +41,11 @@ def register(subparsers) -> None:
     )
     parser.add_argument("--no-smc", action="store_true", help="skip the sampler runs")
     parser.add_argument("--no-scaling", action="store_true", help="skip the scaling sweeps")
+    parser.add_argument(
+        "--no-frame-stages",
+        action="store_true",
+        help="skip timing scene layout and detection on rendered frames",
+    )
     parser.set_defaults(run=run)
 
 
@@ -67,7 +72,13 @@ def run(args: argparse.Namespace) -> int:
     settings = BenchSettings.quick() if args.quick else BenchSettings()
     command = _command_line(args)
     results = as_json_ready(
-        run_benchmark(settings, command=command, smc=not args.no_smc, scaling=not args.no_scaling)
+        run_benchmark(
+            settings,
+            command=command,
+            smc=not args.no_smc,
+            scaling=not args.no_scaling,
+            frame_stages=not args.no_frame_stages,
+        )
     )
     if args.plots is not None:
         args.plots.mkdir(parents=True, exist_ok=True)
