@@ -7,6 +7,11 @@ of KITTI-size images (1242 x 375) on this machine and nothing else. Per frame an
 median of ``repeats`` calls is taken; the stage's figure is the median over frames (and the
 maximum, for the issue's per-frame bound).
 
+With a config, each frame is also reconstructed whole, cold then warm (``reconstruct``: the
+pipeline's own stage timings per frame, ``scene_layout_s``, ``detection_s``, ``cnn_s``,
+``inference_s``, and ``total_s``; ``warm_median``; ``vehicles`` fitted per frame; ``load_s``
+for the shape model and CNN).
+
 Keys (under ``frame``): ``frames``, ``repeats``, ``image_shape``, ``scene_layout_s``
 (disparity, points, ground, free space: :func:`vehrecon_jax.pipeline.stages.frame_layout`),
 ``detection_s.stereo`` (the default detector) and ``detection_s.stereo_verified`` (the rules the
@@ -48,8 +53,50 @@ def _summary(per_frame: list[float]) -> dict:
     return {"median": statistics.median(per_frame), "max": max(per_frame), "per_frame": per_frame}
 
 
-def bench_frame_stages(frames: int = 3, repeats: int = 3, seed: int = 0) -> dict:
-    """Times scene layout and detection on ``frames`` rendered frames (see the module doc)."""
+def _reconstruct_timings(frames_data, config: Config, seed: int) -> dict:
+    """Each frame reconstructed twice by the ``config``'s pipeline: cold (the first call in this
+    process for its shapes: the first frame also loads the shape model and CNN and compiles the
+    energy and sampler for its bucket) and warm (the same call again). Returns per-frame stage
+    timings (``FrameResult.timings`` and ``total_s``) of both, and the vehicles fitted."""
+    from vehrecon_jax.pipeline import reconstructor_for
+    from vehrecon_jax.runs.frames import frame_key
+
+    cold, warm, vehicles = [], [], []
+    started = time.perf_counter()
+    reconstructor = reconstructor_for(config)
+    load_s = time.perf_counter() - started
+    for frame_id, left, right, calib in frames_data:
+        for runs in (cold, warm):
+            started = time.perf_counter()
+            result = reconstructor.reconstruct_frame(
+                left, right, calib, key=frame_key(seed, frame_id)
+            )
+            runs.append(dict(result.timings, total_s=time.perf_counter() - started))
+        vehicles.append(len(result.estimates))
+
+    def by_stage(runs):
+        return {stage: [r[stage] for r in runs] for stage in runs[0]}
+
+    warm_stages = by_stage(warm)
+    return {
+        "variant": config.energy.variant,
+        "cnn": config.cnn.weights or "none",
+        "n_particles": config.sampler.n_particles,
+        "n_iterations": config.sampler.n_iterations,
+        "refine": config.sampler.refine,
+        "load_s": load_s,
+        "vehicles": vehicles,
+        "cold": by_stage(cold),
+        "warm": warm_stages,
+        "warm_median": {stage: statistics.median(v) for stage, v in warm_stages.items()},
+    }
+
+
+def bench_frame_stages(
+    frames: int = 3, repeats: int = 3, seed: int = 0, reconstruct: Config | None = None
+) -> dict:
+    """Times scene layout and detection on ``frames`` rendered frames (see the module doc);
+    with ``reconstruct`` (a config) also the whole frame, cold and warm, under ``reconstruct``."""
     from vehrecon_jax.data.kitti import KittiDataset
     from vehrecon_jax.demo import make_demo_dataset
     from vehrecon_jax.pipeline import stages
@@ -60,11 +107,14 @@ def bench_frame_stages(frames: int = 3, repeats: int = 3, seed: int = 0) -> dict
     detectors = {"stereo": config.detect, "stereo_verified": verified_detect_config()}
     layout_s, detect_s = [], {name: [] for name in detectors}
     counts = dict.fromkeys(detectors, 0)
+    frames_data = []
     with tempfile.TemporaryDirectory(prefix="vehrecon_bench_frames_") as folder:
         make_demo_dataset(Path(folder), frames=frames, seed=seed)
         for frame in KittiDataset(Path(folder)).frames():
             left, right = frame.load_stereo()
-            rig = frame.load_calib().rig
+            calib = frame.load_calib()
+            rig = calib.rig
+            frames_data.append((frame.id, left, right, calib))
             seconds, layout = _median_call(
                 functools.partial(stages.frame_layout, left, right, rig, config), repeats
             )
@@ -76,7 +126,7 @@ def bench_frame_stages(frames: int = 3, repeats: int = 3, seed: int = 0) -> dict
                 seconds, found = _median_call(call, repeats)
                 detect_s[name].append(seconds)
                 counts[name] += len(found)
-    return {
+    results = {
         "frames": frames,
         "repeats": repeats,
         "image_shape": list(left.shape[:2]),
@@ -84,3 +134,6 @@ def bench_frame_stages(frames: int = 3, repeats: int = 3, seed: int = 0) -> dict
         "detection_s": {name: _summary(values) for name, values in detect_s.items()},
         "detections": counts,
     }
+    if reconstruct is not None:
+        results["reconstruct"] = _reconstruct_timings(frames_data, reconstruct, seed)
+    return results

@@ -351,7 +351,7 @@ def _frame_stage_lines(results: dict, plots_dir: str | None) -> list[str]:
         ],
     ]
     return [
-        "### A frame's front stages",
+        "### A frame by stage (issues 17 and 21)",
         "",
         f"On {frame['frames']} rendered frames of the embedded default ({width} x {height}, "
         f"template vehicles; `vehrecon_jax/benchmark/frame_stages.py`), median of "
@@ -363,6 +363,34 @@ def _frame_stage_lines(results: dict, plots_dir: str | None) -> list[str]:
             ["stage", "median s per frame", "slowest frame s"],
             [[name, f"{t['median']:.3f}", f"{t['max']:.3f}"] for name, t in rows],
         ),
+        "",
+        *_whole_frame_lines(frame.get("reconstruct")),
+    ]
+
+
+def _whole_frame_lines(whole: dict | None) -> list[str]:
+    """The whole frame under the package default, cold and warm, by the pipeline's stages."""
+    if not whole:
+        return []
+    stages = list(whole["warm"])
+    header = ["frame", "vehicles", *(f"{s.removesuffix('_s')} cold / warm s" for s in stages)]
+    rows = [
+        [
+            str(k),
+            str(n),
+            *(f"{whole['cold'][s][k]:.2f} / {whole['warm'][s][k]:.2f}" for s in stages),
+        ]
+        for k, n in enumerate(whole["vehicles"])
+    ]
+    return [
+        f"The whole frame (`Reconstructor.reconstruct_frame`) under the package default "
+        f"({whole['variant']}, CNN {whole['cnn']}, n_p = {whole['n_particles']}, n_it = "
+        f"{whole['n_iterations']}, refine {'on' if whole['refine'] else 'off'}), each frame "
+        "twice: cold (the first call for its shapes; the first frame compiles the energy and "
+        "sampler) and warm (the same call again). Loading the shape model and CNN: "
+        f"{whole['load_s']:.1f} s; warm median total {whole['warm_median']['total_s']:.2f} s.",
+        "",
+        *table_lines(header, rows),
         "",
     ]
 

@@ -43,7 +43,7 @@ from vehrecon_jax.benchmark.timing import (
     time_jitted,
 )
 from vehrecon_jax.benchmark.workload import build_workload, particles, with_faces
-from vehrecon_jax.config import LONG_SCHEDULE, EnergyConfig, SMCConfig, smc_for_variant
+from vehrecon_jax.config import LONG_SCHEDULE, Config, EnergyConfig, SMCConfig, smc_for_variant
 from vehrecon_jax.energy import total
 from vehrecon_jax.energy.point_to_mesh import point_to_mesh_huber
 from vehrecon_jax.geometry.ground import camera_to_vehicle
@@ -109,6 +109,7 @@ class BenchSettings:
     # scene layout and detection timed on rendered frames (benchmark/frame_stages.py)
     frame_stage_frames: int = 3
     frame_stage_repeats: int = 3
+    frame_stage_whole_frame: bool = True  # also the whole frame under the package default
     seed: int = 0
 
     @classmethod
@@ -150,6 +151,7 @@ class BenchSettings:
             broadcast_particles=4,
             frame_stage_frames=1,
             frame_stage_repeats=1,
+            frame_stage_whole_frame=False,
             reference_budget_s=0.0,
             reference_max_particles=1,
             trimesh_particles=2,
@@ -667,8 +669,18 @@ def run_benchmark(
         from vehrecon_jax.benchmark.frame_stages import bench_frame_stages
 
         _log("frame stages: scene layout and detection on rendered frames")
+        # the whole frame under the package default, at this benchmark's sampler settings
+        default = Config()
+        whole_frame = dataclasses.replace(
+            default,
+            smc=dataclasses.replace(
+                settings.smc, refine=default.smc.refine, refine_steps=default.smc.refine_steps
+            ),
+        )
         results["frame"] = bench_frame_stages(
-            settings.frame_stage_frames, settings.frame_stage_repeats
+            settings.frame_stage_frames,
+            settings.frame_stage_repeats,
+            reconstruct=whole_frame if settings.frame_stage_whole_frame else None,
         )
     results["memory"] = {
         "peak_rss_bytes": peak_rss_bytes(),
