@@ -85,6 +85,8 @@ def main(argv=None) -> int:
     if unknown:
         parser.error(f"--drop-features: unknown {unknown} (known: {', '.join(CLUSTER_FEATURES)})")
     names = tuple(n for n in CLUSTER_FEATURES if n not in dropped)
+    if not names:
+        parser.error("--drop-features: every feature dropped, nothing left to learn from")
     columns = [CLUSTER_FEATURES.index(n) for n in names]
     if args.held_out is not None:
         check_split(args.root, args.held_out)

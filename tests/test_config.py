@@ -85,3 +85,30 @@ def test_cnn_weights_names_shipped_none_or_a_folder():
     shipped = CNNConfig(weights="shipped")
     assert shipped.enabled and shipped.weights_path == str(SHIPPED_CNN)
     assert CNNConfig(weights="some/folder").weights_path == "some/folder"
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("split_width_m", "nan", "not NaN"),
+        ("structure_height_m", "nan", "not NaN"),
+        ("split_width_m", "-1.0", "split_width_m"),
+        ("mask_top_margin_m", "-0.1", "mask_top_margin_m"),
+        ("structure_min_fraction", "1.5", "structure_min_fraction"),
+    ],
+)
+def test_detector_rules_are_checked_with_the_file_named(tmp_path, key, value, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(f"[detect]\n{key} = {value}\n")
+    with pytest.raises(InputError, match=message) as info:
+        load_config(path)
+    assert "bad.toml" in str(info.value)
+
+
+def test_switched_off_rules_round_trip_through_toml(tmp_path):
+    """inf (a rule switched off) is written and read back as TOML's inf."""
+    config = Config()
+    assert config.detect.split_width_m == float("inf")
+    path = tmp_path / "config.toml"
+    path.write_text(dumps_toml(config))
+    assert load_config(path) == config

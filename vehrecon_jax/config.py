@@ -394,6 +394,14 @@ class DetectConfig:
             raise ValueError("need 0 < min_length_m < max_length_m")
         _positive("bev_cell_m", self.bev_cell_m)
         _positive("max_depth_m", self.max_depth_m)
+        for name in ("structure_height_m", "mask_top_margin_m", "split_width_m"):
+            if math.isnan(getattr(self, name)):
+                raise ValueError(f"{name} must be a number (inf turns it off), not NaN")
+        _positive("split_width_m", self.split_width_m)
+        if self.mask_top_margin_m < 0:
+            raise ValueError("mask_top_margin_m must be >= 0 (inf: no cap)")
+        if not 0.0 <= self.structure_min_fraction <= 1.0:
+            raise ValueError("structure_min_fraction must lie in [0, 1]")
 
 
 SHIPPED_VERIFIER = Path(__file__).parent / "assets" / "detector_verifier.json"

@@ -95,6 +95,10 @@ def test_rules_the_verifier_was_learned_with_are_compared():
     assert rules_differ(verifier, DetectConfig(max_depth_m=50.0)) == []
     assert rules_differ(verifier, DetectConfig()) == ["max_depth_m: 50.0 -> 40.0"]
     assert rules_differ(verifier._replace(provenance={}), DetectConfig()) == []
+    # a rule the file does not record (added later, off) counts as its default then
+    assert rules_differ(verifier, DetectConfig(max_depth_m=50.0, split_width_m=3.4)) == [
+        "split_width_m: inf -> 3.4"
+    ]
 
 
 def test_the_shipped_verifier_goes_with_the_verified_config():

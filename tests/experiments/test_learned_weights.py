@@ -62,10 +62,13 @@ def test_detector_verifier_learned_on_the_learning_part_only(shared_data):
     from vehrecon_jax.detect.verifier import ClusterVerifier
 
     verifier = ClusterVerifier.load(SHIPPED_VERIFIER)
-    assert verifier.feature_names == CLUSTER_FEATURES
+    assert set(verifier.feature_names) <= set(CLUSTER_FEATURES)
     split = load_script("cad_split").split_models(list_cad_models(shared_data / "cad"))
     learn = {e.model_id for e in split["learn"]}
     held_out = {e.model_id for e in split["benchmark"]}
     used = set(verifier.provenance["cad_models"])
     assert used and used <= learn and not used & held_out
+    # the scenes its threshold was chosen on (--threshold-root) too
+    threshold_scenes = set(verifier.provenance.get("threshold_root_cad_models", []))
+    assert threshold_scenes <= learn and not threshold_scenes & held_out
     assert verifier.provenance["vehicle_detections"] >= 100

@@ -227,6 +227,7 @@ def _variant_lines(results: dict, plots_dir: str | None) -> list[str]:
 #: The peers of the 3D term in the benchmark's baselines, by key, with their table label.
 PEER_LABELS = {
     "trimesh_3d": "`trimesh.proximity.closest_point` + NumPy Huber (mesh and R-tree per particle)",
+    "numpy_vectorised_3d": "vectorised NumPy float32, (P, F) Ericson regions + min, per particle",
     "jax_broadcast_3d": "plain JAX, (particles, P, F) broadcast + min (batch of {n} particles)",
     "numpy_3d": "NumPy float64 reference (Python loops, Ericson)",
 }
@@ -334,7 +335,6 @@ def _memory_lines(results: dict, plots_dir: str | None) -> list[str]:
     ]
 
 
-#: The blocks of :func:`render_section`, in order; each ``(results, plots_dir) -> lines``.
 def _frame_stage_lines(results: dict, plots_dir: str | None) -> list[str]:
     """Scene layout and detection per frame (``frame``), when measured."""
     frame = results.get("frame")
@@ -383,7 +383,8 @@ def _whole_frame_lines(whole: dict | None) -> list[str]:
         for k, n in enumerate(whole["vehicles"])
     ]
     return [
-        f"The whole frame (`Reconstructor.reconstruct_frame`) under the package default "
+        f"The whole frame (`Reconstructor.reconstruct_frame`) under the package default at this "
+        "benchmark's sampler settings "
         f"({whole['variant']}, CNN {whole['cnn']}, n_p = {whole['n_particles']}, n_it = "
         f"{whole['n_iterations']}, refine {'on' if whole['refine'] else 'off'}), each frame "
         "twice: cold (the first call for its shapes; the first frame compiles the energy and "
@@ -395,6 +396,7 @@ def _whole_frame_lines(whole: dict | None) -> list[str]:
     ]
 
 
+#: The blocks of :func:`render_section`, in order; each ``(results, plots_dir) -> lines``.
 SECTIONS = (
     _run_lines,
     _target_lines,

@@ -9,7 +9,7 @@ Stable keys (``docs/benchmarks.md`` is generated from them):
   n_it = 10, n_b = 10, through ``inference.batching.infer_vehicles`` for one vehicle, as the
   pipeline calls it; ``full_refine`` adds ``SMCConfig.refine``);
 - ``baselines.<name>.particles_per_s`` for ``numpy_<term>`` (the float64 references),
-  ``trimesh_3d`` and ``jax_broadcast_3d``; ``speedups.*`` the ratios;
+  ``trimesh_3d``, ``numpy_vectorised_3d`` and ``jax_broadcast_3d``; ``speedups.*`` the ratios;
 - ``limits.*``: analytic FLOPs per particle of the 3D and wireframe terms, the achieved GFLOP/s
   and their fraction of the measured FP32 ``jnp.dot`` rate of the same run;
 - ``scaling.points`` / ``scaling.faces`` (3D term) and ``scaling.vehicles`` (seconds per frame);
@@ -363,6 +363,19 @@ def bench_baselines(workload, settings: BenchSettings, cfg: EnergyConfig, values
     del computed[0]  # the value of the untimed call under tracemalloc
     out["trimesh_3d"] = _host_entry(timing, peak, computed, values.get("3d"))
     _log(f"trimesh 3d {out['trimesh_3d']['particles_per_s']:10.1f} particles/s")
+
+    computed = []
+
+    def vectorised_call(index):
+        state = baselines.particle(states, index)
+        computed.append(baselines.numpy_vectorised_3d(state, obs_np, model_np))
+
+    timing, peak = time_host_per_item(
+        vectorised_call, min(n_available, settings.trimesh_particles), math.inf, trace_memory=True
+    )
+    del computed[0]  # the value of the untimed call under tracemalloc
+    out["numpy_vectorised_3d"] = _host_entry(timing, peak, computed, values.get("3d"))
+    _log(f"numpy vectorised 3d {out['numpy_vectorised_3d']['particles_per_s']:10.1f} particles/s")
 
     batch = min(settings.broadcast_particles, n_available)
     subset = jax.tree_util.tree_map(lambda x: x[:batch], states)

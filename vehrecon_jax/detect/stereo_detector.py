@@ -13,10 +13,10 @@ detector stands in for it (an external Mask R-CNN's output can still be read, se
    leaves in surfaces seen at grazing angles (a closing would erode such one-cell-wide lines
    away); each point takes the component of its own, undilated cell.
    Optionally (``structure_height_m`` finite; off by default) cells where at least
-   ``structure_min_fraction`` of the object points (any height) lie higher than
-   ``structure_height_m`` are structure -- walls, hedges, trunks, poles -- and are not
-   occupied, so a car parked against a wall is not clustered with it (a wall so near that its
-   top leaves the image still joins the car).
+   ``structure_min_fraction`` of the object points (any height), and at least
+   ``min_cell_points`` of them, lie higher than ``structure_height_m`` are structure -- walls,
+   hedges, trunks, poles -- and are not occupied, so a car parked against a wall is not
+   clustered with it (a wall so near that its top leaves the image still joins the car).
 3. Splitting: vehicles parked in a row along a curb touch in the bird's-eye view once stereo
    noise smears their ends. A cluster longer than ``split_length_m`` is cut where the profile of
    its points along its main axis (0.2 m bins, 3-bin smoothing) has its deepest minimum, provided
@@ -113,8 +113,11 @@ def _valley_cut(along: np.ndarray, members: np.ndarray, config: DetectConfig, sm
     return members[along < position], members[along >= position]
 
 
-def _split_cluster(xy: np.ndarray, members: np.ndarray, config: DetectConfig, depth: int):
-    """Recursively cuts a too-long (or too-wide) cluster at its deepest valley (step 3)."""
+def _split_cluster(
+    xy: np.ndarray, cell: np.ndarray, members: np.ndarray, config: DetectConfig, depth: int
+):
+    """Recursively cuts a too-long (or too-wide) cluster at its deepest valley (step 3);
+    ``cell`` are the points' bird's-eye cells, on which step 4 measures the footprint too."""
     if depth == 0 or members.size < 2 * config.min_cluster_points:
         return [members]
     main, minor = _axes(xy[members])
@@ -123,11 +126,15 @@ def _split_cluster(xy: np.ndarray, members: np.ndarray, config: DetectConfig, de
         parts = _valley_cut(along, members, config, smooth_bins=3)
         if parts is not None:
             return [
-                piece for part in parts for piece in _split_cluster(xy, part, config, depth - 1)
+                piece
+                for part in parts
+                for piece in _split_cluster(xy, cell, part, config, depth - 1)
             ]
     if np.isfinite(config.split_width_m):
-        cells = np.unique(np.floor(xy[members] / config.bev_cell_m).astype(np.int64), axis=0)
-        if _footprint(cells, config.bev_cell_m)[1] > config.split_width_m:
+        if (
+            _footprint(np.unique(cell[members], axis=0), config.bev_cell_m)[1]
+            > config.split_width_m
+        ):
             # wider than any car: two side by side. Their gap can be one empty bin (the
             # bridging joins gaps of up to two cells), which a running mean would fill, so this
             # cut reads the unsmoothed profile, along whichever axis cuts more evenly
@@ -136,7 +143,9 @@ def _split_cluster(xy: np.ndarray, members: np.ndarray, config: DetectConfig, de
             if cuts:
                 parts = max(cuts, key=lambda c: min(c[0].size, c[1].size))
                 return [
-                    piece for part in parts for piece in _split_cluster(xy, part, config, depth - 1)
+                    piece
+                    for part in parts
+                    for piece in _split_cluster(xy, cell, part, config, depth - 1)
                 ]
     return [members]
 
@@ -198,7 +207,7 @@ def detect_vehicles(
     for label in range(1, n_components + 1):
         members = np.flatnonzero(point_component == label)
         if members.size >= config.min_cluster_points:
-            clusters.extend(_split_cluster(xy, members, config, depth=3))
+            clusters.extend(_split_cluster(xy, cell, members, config, depth=3))
     detections = []
     for members in clusters:
         if members.size < config.min_cluster_points:

@@ -190,12 +190,20 @@ def rules_differ(verifier: ClusterVerifier, config) -> list[str]:
     verifier's candidates were made with (its provenance's ``detect_rules``), as
     ``"name: learned -> now"``; empty when they agree or the verifier does not record them."""
     learned = verifier.provenance.get("detect_rules") or {}
+    if not learned:
+        return []
     now = dataclasses.asdict(config)
-    return [
-        f"{k}: {v} -> {now[k]}"
-        for k, v in sorted(learned.items())
-        if k in now and json.loads(json.dumps(now[k])) != v
-    ]
+    # a rule added after the verifier was made held its default value for it (rules are added
+    # switched off)
+    default = dataclasses.asdict(type(config)())
+    changed = []
+    for k in sorted(now):
+        if k in ("source", "label_types", "verifier"):
+            continue
+        then = learned.get(k, json.loads(json.dumps(default[k])))
+        if json.loads(json.dumps(now[k])) != then:
+            changed.append(f"{k}: {then} -> {now[k]}")
+    return changed
 
 
 def feature_columns(verifier: ClusterVerifier, names: Sequence[str]) -> np.ndarray:
@@ -219,6 +227,8 @@ def verify(
     :data:`~vehrecon_jax.detect.stereo_detector.CLUSTER_FEATURES`); the verifier reads its own
     subset of them by name. Detections without features (other sources) pass unchanged."""
     if names is None:
+        # imported here: the stereo detector pulls in OpenCV, which a verifier of another
+        # detector's features does not need
         from vehrecon_jax.detect.stereo_detector import CLUSTER_FEATURES as names
     columns = feature_columns(verifier, names)
     kept = []
