@@ -6,40 +6,22 @@ from __future__ import annotations
 import pytest
 
 from tests.experiments.scripts import load_script
+from vehrecon_jax.detect.stereo_detector import CLUSTER_FEATURES
 
 
-def test_an_unknown_feature_to_drop_is_refused_before_any_work(tmp_path, capsys):
+@pytest.mark.parametrize(
+    ("dropped", "message"),
+    [
+        ("box_width_m,wheel_count", "wheel_count"),  # an unknown name is named
+        (",".join(CLUSTER_FEATURES), "nothing left"),  # every feature dropped
+    ],
+)
+def test_bad_feature_lists_are_refused_before_any_work(tmp_path, capsys, dropped, message):
     script = load_script("learn_detector_verifier")
+    out = tmp_path / "v.json"
+    argv = ["--root", str(tmp_path / "absent"), "--out", str(out), "--drop-features", dropped]
     with pytest.raises(SystemExit) as exit_info:
-        script.main(
-            [
-                "--root",
-                str(tmp_path / "absent"),
-                "--out",
-                str(tmp_path / "v.json"),
-                "--drop-features",
-                "box_width_m,wheel_count",
-            ]
-        )
+        script.main(argv)
     assert exit_info.value.code == 2
-    assert "wheel_count" in capsys.readouterr().err
-    assert not (tmp_path / "v.json").exists()
-
-
-def test_dropping_every_feature_is_refused(tmp_path, capsys):
-    from vehrecon_jax.detect.stereo_detector import CLUSTER_FEATURES
-
-    script = load_script("learn_detector_verifier")
-    with pytest.raises(SystemExit) as exit_info:
-        script.main(
-            [
-                "--root",
-                str(tmp_path / "absent"),
-                "--out",
-                str(tmp_path / "v.json"),
-                "--drop-features",
-                ",".join(CLUSTER_FEATURES),
-            ]
-        )
-    assert exit_info.value.code == 2
-    assert "nothing left" in capsys.readouterr().err
+    assert message in capsys.readouterr().err
+    assert not out.exists()
