@@ -90,7 +90,6 @@ def test_coverage_matches_opencv_polygon_fill(corners):
     faces = np.array([[0, 1, 2]])
     uv = project_points(vertices, K)
     e1, e2 = uv[1] - uv[0], uv[2] - uv[0]
-    area = 0.5 * abs(e1[0] * e2[1] - e1[1] * e2[0])
     fragments = rasterize(vertices, faces, K)
     reference = np.zeros((K.height, K.width), np.uint8)
     cv2.fillPoly(reference, [np.round(uv * 256).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=8)
@@ -99,8 +98,23 @@ def test_coverage_matches_opencv_polygon_fill(corners):
     disagreement = np.logical_xor(ours, reference.astype(bool)).sum()
     perimeter = sum(np.linalg.norm(uv[i] - uv[(i + 1) % 3]) for i in range(3))
     assert disagreement <= perimeter + 3
-    if area > 30:
-        assert ours.sum() > 0.5 * area
+    # the part of the triangle inside the image (pixel centres 0 .. W-1, 0 .. H-1): a large
+    # triangle may lie mostly off the image (seen: a 39 px^2 sliver just below its last row)
+    image = np.array(
+        [
+            [-0.5, -0.5],
+            [K.width - 0.5, -0.5],
+            [K.width - 0.5, K.height - 0.5],
+            [-0.5, K.height - 0.5],
+        ],
+        np.float32,
+    )
+    triangle = uv.astype(np.float32)
+    if e1[0] * e2[1] - e1[1] * e2[0] < 0:
+        triangle = triangle[::-1].copy()  # counter-clockwise, as the image rectangle
+    visible_area, _ = cv2.intersectConvexConvex(triangle, image)
+    if visible_area > 30:
+        assert ours.sum() > 0.5 * visible_area
 
 
 def test_faces_behind_the_near_plane_are_dropped_and_empty_input_is_fine():
