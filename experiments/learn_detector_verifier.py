@@ -35,8 +35,9 @@ from vehrecon_jax.runs.term_weights import check_split, scene_models
 from vehrecon_jax.stereo.scene_layout import scene_layout
 
 
-def labelled_detections(root: Path, config, frames: int | None):
-    """(frame id per row, features (N, F), is_vehicle (N,)) of the detector on ``root``."""
+def labelled_detections(root: Path, config, frames: int | None, columns):
+    """(frame id per row, features (N, F) of ``columns`` of CLUSTER_FEATURES, is_vehicle (N,))
+    of the detector on ``root``."""
     dataset = KittiDataset(root)
     ids, rows, vehicle = [], [], []
     for frame in tqdm([f for f in dataset.frames() if f.has_labels][:frames], unit="frame"):
@@ -52,7 +53,8 @@ def labelled_detections(root: Path, config, frames: int | None):
             ids.append(frame.id)
             rows.append(detection.features)
             vehicle.append(index in matched)
-    return ids, np.array(rows, dtype=np.float64), np.array(vehicle, dtype=bool)
+    features = np.array(rows, dtype=np.float64).reshape(len(vehicle), len(CLUSTER_FEATURES))
+    return ids, features[:, columns], np.array(vehicle, dtype=bool)
 
 
 def main(argv=None) -> int:
@@ -93,8 +95,7 @@ def main(argv=None) -> int:
         if args.threshold_root is not None:
             check_split(args.threshold_root, args.held_out)
     config = load_config(args.config)
-    ids, features, vehicle = labelled_detections(args.root, config, args.frames)
-    features = features.reshape(len(vehicle), len(CLUSTER_FEATURES))[:, columns]
+    ids, features, vehicle = labelled_detections(args.root, config, args.frames, columns)
     frame_ids = sorted(set(ids))
     n_val = max(1, int(round(args.val_fraction * len(frame_ids))))
     val_frames = set(frame_ids[-n_val:])
@@ -122,8 +123,9 @@ def main(argv=None) -> int:
     p_val = verifier.probability(features[val])
     y_val = vehicle[val]
     if args.threshold_root is not None:
-        extra_ids, extra, extra_vehicle = labelled_detections(args.threshold_root, config, None)
-        extra = extra.reshape(len(extra_vehicle), len(CLUSTER_FEATURES))[:, columns]
+        extra_ids, extra, extra_vehicle = labelled_detections(
+            args.threshold_root, config, None, columns
+        )
         p_val = np.concatenate([p_val, verifier.probability(extra)])
         y_val = np.concatenate([y_val, extra_vehicle])
         provenance.update(

@@ -57,6 +57,14 @@ def _camera_to_vehicle_np(obs: Observation, translation, heading, points_c) -> n
     return np.stack([c * dx + s * dy, -s * dx + c * dy, ground[:, 2]], axis=1)
 
 
+def _huber_mean(distance: np.ndarray, sigma: np.ndarray) -> float:
+    """E_3D from the points' distances: mean of Huber(d; sigma) / (2 sigma^2); 0 without points."""
+    if distance.size == 0:
+        return 0.0
+    huber = np.where(distance <= sigma, distance**2, 2 * sigma * distance - sigma**2)
+    return float(np.mean(huber / (2 * sigma**2)))
+
+
 def trimesh_3d(state: VehicleState, obs: Observation, model: ShapeModel) -> float:
     """E_3D of one state with trimesh's closest points (float64, NumPy Huber)."""
     import trimesh
@@ -71,9 +79,7 @@ def trimesh_3d(state: VehicleState, obs: Observation, model: ShapeModel) -> floa
     )
     mesh = trimesh.Trimesh(vertices, np.asarray(model.faces), process=False)
     _, distance, _ = trimesh.proximity.closest_point(mesh, points_v)
-    sigma = np.asarray(obs.point_sigma, np.float64)[mask]
-    huber = np.where(distance <= sigma, distance**2, 2 * sigma * distance - sigma**2)
-    return float(np.mean(huber / (2 * sigma**2))) if mask.any() else 0.0
+    return _huber_mean(distance, np.asarray(obs.point_sigma, np.float64)[mask])
 
 
 def closest_point_distance_sq(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -134,9 +140,7 @@ def numpy_vectorised_3d(
     )
     triangles = vertices[np.asarray(model.faces)].astype(dtype)
     distance = np.sqrt(closest_point_distance_sq(points_v, triangles).min(axis=1))
-    sigma = np.asarray(obs.point_sigma, dtype)[mask]
-    huber = np.where(distance <= sigma, distance**2, 2 * sigma * distance - sigma**2)
-    return float(np.mean(huber / (2 * sigma**2)))
+    return _huber_mean(distance, np.asarray(obs.point_sigma, dtype)[mask])
 
 
 def jax_broadcast_3d(state: VehicleState, obs: Observation, model: ShapeModel, cfg=None):

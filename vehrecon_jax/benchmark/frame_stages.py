@@ -28,6 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from vehrecon_jax.benchmark.timing import time_calls
 from vehrecon_jax.config import SHIPPED_VERIFIER, Config, DetectConfig
 
 
@@ -38,15 +39,6 @@ def verified_detect_config() -> DetectConfig:
 
     rules = load_verifier(SHIPPED_VERIFIER).provenance.get("detect_rules", {})
     return dataclasses.replace(DetectConfig(**rules), verifier="shipped")
-
-
-def _median_call(call, repeats: int) -> tuple[float, object]:
-    seconds, value = [], None
-    for _ in range(repeats):
-        started = time.perf_counter()
-        value = call()
-        seconds.append(time.perf_counter() - started)
-    return statistics.median(seconds), value
 
 
 def _summary(per_frame: list[float]) -> dict:
@@ -115,17 +107,18 @@ def bench_frame_stages(
             calib = frame.load_calib()
             rig = calib.rig
             frames_data.append((frame.id, left, right, calib))
-            seconds, layout = _median_call(
-                functools.partial(stages.frame_layout, left, right, rig, config), repeats
+            timing = time_calls(
+                functools.partial(stages.frame_layout, left, right, rig, config), repeats, warmup=0
             )
-            layout_s.append(seconds)
+            layout = timing.output
+            layout_s.append(timing.seconds)
             for name, detect in detectors.items():
                 call = functools.partial(
                     stages.detect, layout, rig, detect, None, image_shape=left.shape[:2]
                 )
-                seconds, found = _median_call(call, repeats)
-                detect_s[name].append(seconds)
-                counts[name] += len(found)
+                timing = time_calls(call, repeats, warmup=0)
+                detect_s[name].append(timing.seconds)
+                counts[name] += len(timing.output)
     results = {
         "frames": frames,
         "repeats": repeats,

@@ -683,13 +683,7 @@ def run_benchmark(
 
         _log("frame stages: scene layout and detection on rendered frames")
         # the whole frame under the package default, at this benchmark's sampler settings
-        default = Config()
-        whole_frame = dataclasses.replace(
-            default,
-            smc=dataclasses.replace(
-                settings.smc, refine=default.smc.refine, refine_steps=default.smc.refine_steps
-            ),
-        )
+        whole_frame = dataclasses.replace(Config(), smc=settings.smc)
         results["frame"] = bench_frame_stages(
             settings.frame_stage_frames,
             settings.frame_stage_repeats,

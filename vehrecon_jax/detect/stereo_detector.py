@@ -122,32 +122,25 @@ def _split_cluster(
         return [members]
     main, minor = _axes(xy[members])
     along = xy[members] @ main
+    parts = None
     if along.max() - along.min() > config.split_length_m:
         parts = _valley_cut(along, members, config, smooth_bins=3)
-        if parts is not None:
-            return [
-                piece
-                for part in parts
-                for piece in _split_cluster(xy, cell, part, config, depth - 1)
-            ]
-    if np.isfinite(config.split_width_m):
-        if (
-            _footprint(np.unique(cell[members], axis=0), config.bev_cell_m)[1]
-            > config.split_width_m
-        ):
-            # wider than any car: two side by side. Their gap can be one empty bin (the
-            # bridging joins gaps of up to two cells), which a running mean would fill, so this
-            # cut reads the unsmoothed profile, along whichever axis cuts more evenly
-            cuts = [_valley_cut(xy[members] @ axis, members, config, 1) for axis in (main, minor)]
-            cuts = [c for c in cuts if c is not None]
-            if cuts:
-                parts = max(cuts, key=lambda c: min(c[0].size, c[1].size))
-                return [
-                    piece
-                    for part in parts
-                    for piece in _split_cluster(xy, cell, part, config, depth - 1)
-                ]
-    return [members]
+    if (
+        parts is None
+        and np.isfinite(config.split_width_m)
+        and _footprint(np.unique(cell[members], axis=0), config.bev_cell_m)[1]
+        > config.split_width_m
+    ):
+        # wider than any car: two side by side. Their gap can be one empty bin (the bridging
+        # joins gaps of up to two cells), which a running mean would fill, so this cut reads the
+        # unsmoothed profile, along whichever axis cuts more evenly
+        cuts = [_valley_cut(xy[members] @ axis, members, config, 1) for axis in (main, minor)]
+        cuts = [c for c in cuts if c is not None]
+        if cuts:
+            parts = max(cuts, key=lambda c: min(c[0].size, c[1].size))
+    if parts is None:
+        return [members]
+    return [piece for part in parts for piece in _split_cluster(xy, cell, part, config, depth - 1)]
 
 
 def detect_vehicles(
