@@ -16,6 +16,8 @@ and the CNN is run on the crop. Reported, also per distance bin:
   scene-crop rule, :mod:`vehrecon_jax.cnn.scene_crops`); and for the keypoints whose heatmap
   peak exceeds ``--peak`` (default 0.3), the distance of the peak from the true projected
   keypoint, as a fraction of the box width (median), and how many keypoints have such a peak;
+- with ``--test-time``: viewpoint and type averaged over the default test-time crops of
+  :mod:`vehrecon_jax.cnn.test_time` around the label box (as the pipeline runs the network);
 - box convention: the ratio of the label box to the box of the true projected keypoints (the
   ASM's surface spans its keypoints; the crop renderer that trains the CNN boxes that surface),
   width and height, medians over untruncated, unoccluded vehicles.
@@ -27,6 +29,7 @@ and the CNN is run on the crop. Reported, also per distance bin:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -36,7 +39,9 @@ import numpy as np
 
 from vehrecon_jax.cnn.crops import crop_sample_grid, pixel_range_box
 from vehrecon_jax.cnn.infer import CNNPredictor
+from vehrecon_jax.cnn.test_time import TestTimeAugmentation
 from vehrecon_jax.cnn.training_data import inside_box, zbuffer_visible
+from vehrecon_jax.config import CNNConfig
 from vehrecon_jax.data.atomic import atomic_write_text
 from vehrecon_jax.data.kitti import read_calib, read_disparity_png
 from vehrecon_jax.eval.pose import DISTANCE_BINS_M
@@ -99,6 +104,9 @@ def vehicle_records(root: Path, cnn: CNNPredictor, peak: float) -> list[dict]:
             box = pixel_range_box(b[0], b[1], b[2] + 1, b[3] + 1)
             inputs = cnn.input_crops(image, [box], stereo, rig.fx * rig.baseline)
             heat, viewpoint, types = cnn.run_crops(inputs)
+            if cnn.test_time.active:  # the distributions the pipeline uses (heatmaps unchanged)
+                (p,) = cnn.predict(image, image, [box], [box], None, stereo, rig.fx * rig.baseline)
+                viewpoint, types = p.viewpoint_probs[None], p.type_probs[None]
             mode = (np.argmax(viewpoint[0]) + 0.5) * 2 * np.pi / viewpoint.shape[-1]
             t = np.asarray(vehicle["translation_g"], dtype=np.float64)
             truth = float(viewpoint_azimuth(t, float(vehicle["heading_g"])))
@@ -170,12 +178,21 @@ def main(argv=None) -> int:
     parser.add_argument("--weights", type=Path, required=True, help="CNN weights folder")
     parser.add_argument("--peak", type=float, default=0.3, help="heatmap peak that counts")
     parser.add_argument("--json", type=Path, help="write the summary and per-vehicle records")
+    parser.add_argument(
+        "--test-time",
+        action="store_true",
+        help="viewpoint and type averaged over the package's default test-time crops "
+        "([cnn] test_time_*, as the pipeline runs the network); default: the label box only",
+    )
     args = parser.parse_args(argv)
     cnn = CNNPredictor.from_weights(args.weights)
+    if args.test_time:
+        cnn = cnn.with_test_time(TestTimeAugmentation.of_config(CNNConfig()))
     records = vehicle_records(args.root, cnn, args.peak)
     result = {
         "command": " ".join(["python", "experiments/cnn_on_scenes.py", *(argv or sys.argv[1:])]),
         "weights": str(args.weights),
+        "test_time": dataclasses.asdict(cnn.test_time),
         "all": summary(records),
         "by_distance": {},
     }

@@ -270,6 +270,13 @@ class CNNConfig:
     # (vehrecon_jax/cnn/depth_channel.py; scene crops rendered with --depth-channel). Inference
     # reads the channel count from the weights.
     depth_channel: bool = False
+    # Beyond the paper: test-time augmentation (vehrecon_jax/cnn/test_time.py). The viewpoint and
+    # type distributions are averaged over this many boxes around each detection (its own box
+    # included; 1 = the own box only, the paper) ... (16 / 0.05 / mirrored: chosen on the stereo
+    # detector's boxes of 200 learning frames, docs/results.md Part 0f)
+    test_time_boxes: int = 16
+    test_time_jitter: float = 0.05  # ... whose edges move by this fraction of the box size (s.d.)
+    test_time_mirror: bool = True  # ... and over their mirror images (viewpoint read mirrored)
     # Training (paper: Adam beta1 0.9, beta2 0.999, lr 1e-4, batch 50, x0.1 after 5 epochs
     # without validation improvement, dropout 0.5 on the FC layers).
     learning_rate: float = 1e-4
@@ -344,6 +351,12 @@ class CNNConfig:
             raise ValueError("max_occlusion must be in [0, 1)")
         if not 0 < self.gamma_min <= self.gamma_max:
             raise ValueError("need 0 < gamma_min <= gamma_max")
+        if int(self.test_time_boxes) != self.test_time_boxes or self.test_time_boxes < 1:
+            raise ValueError(f"test_time_boxes must be an integer >= 1, got {self.test_time_boxes}")
+        if not math.isfinite(self.test_time_jitter) or self.test_time_jitter < 0:
+            raise ValueError(
+                f"test_time_jitter must be finite and >= 0, got {self.test_time_jitter}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,14 +1,11 @@
 from __future__ import annotations
 
-import jax
 import numpy as np
 import pytest
 
-from tests.cnn.tiny import SIZE, TINY
-from vehrecon_jax.cnn.checkpoint import save_weights
+from tests.cnn.tiny import SIZE, tiny_predictor
 from vehrecon_jax.cnn.crops import crop_to_image
 from vehrecon_jax.cnn.infer import CNNPredictor
-from vehrecon_jax.cnn.model import init_variables
 from vehrecon_jax.energy.observation import make_observation
 from vehrecon_jax.errors import InputError
 from vehrecon_jax.geometry.camera import StereoRig
@@ -17,10 +14,7 @@ from vehrecon_jax.geometry.ground import GroundFrame
 
 @pytest.fixture(scope="module")
 def predictor(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("weights")
-    variables = init_variables(TINY, jax.random.key(0), SIZE)
-    save_weights(folder, variables, TINY, SIZE, {"type_names": list("abcdefg")})
-    return CNNPredictor.from_weights(folder)
+    return tiny_predictor(tmp_path_factory.mktemp("weights"))
 
 
 def test_predictions_for_a_frame(predictor):
@@ -147,3 +141,16 @@ def test_type_order_matches_the_shape_models_types_by_name(predictor):
 def test_type_order_without_a_shared_name_is_an_error(predictor):
     with pytest.raises(InputError, match="share none"):
         predictor.with_type_order(("compact", "sedan"))
+
+
+def test_many_crops_run_in_chunks_with_the_same_results(predictor):
+    from vehrecon_jax.cnn.infer import CROP_BATCH
+
+    crops = np.random.default_rng(5).uniform(0, 1, (CROP_BATCH + 6, SIZE, SIZE, 3))
+    heat, vp, ty = predictor.run_crops(crops.astype(np.float32))
+    assert heat.shape[0] == vp.shape[0] == ty.shape[0] == CROP_BATCH + 6
+    for i in (0, CROP_BATCH - 1, CROP_BATCH, CROP_BATCH + 5):
+        h1, v1, t1 = predictor.run_crops(crops[i : i + 1].astype(np.float32))
+        np.testing.assert_allclose(vp[i], v1[0], atol=1e-5)
+        np.testing.assert_allclose(ty[i], t1[0], atol=1e-5)
+        np.testing.assert_allclose(heat[i], h1[0], atol=1e-5)

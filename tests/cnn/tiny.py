@@ -22,3 +22,17 @@ def random_batch(n: int, seed: int = 0, size: int = SIZE, n_keypoints: int = 36)
         "type": rng.integers(0, 7, n).astype(np.int32),
         "box_wh": rng.uniform(20, 200, (n, 2)).astype(np.float32),
     }
+
+
+def tiny_predictor(folder, seed: int = 0):
+    """A CNNPredictor of :data:`TINY` with random weights (key ``seed``) saved to ``folder``,
+    types ``a`` .. ``g``."""
+    import jax
+
+    from vehrecon_jax.cnn.checkpoint import save_weights
+    from vehrecon_jax.cnn.infer import CNNPredictor
+    from vehrecon_jax.cnn.model import init_variables
+
+    variables = init_variables(TINY, jax.random.key(seed), SIZE)
+    save_weights(folder, variables, TINY, SIZE, {"type_names": list("abcdefg")})
+    return CNNPredictor.from_weights(folder)

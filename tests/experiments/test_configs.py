@@ -89,3 +89,15 @@ def test_default_sigma_is_the_calibrated_one_and_the_paper_file_restores_1_px():
     paper = load_config(CONFIGS / "calibration" / "sigma_disparity_paper.toml")
     assert paper.stereo == dataclasses.replace(Config().stereo, sigma_disparity_px=1.0)
     assert dataclasses.replace(paper, stereo=Config().stereo) == Config()
+
+
+def test_no_test_time_file_restores_the_own_box_and_changes_nothing_else():
+    """experiments/configs/cnn/no_test_time.toml: the CNN reads the detection's own box only (the
+    paper); every other field keeps the default."""
+    config = load_config(CONFIGS / "cnn" / "no_test_time.toml")
+    default = Config()
+    assert dataclasses.replace(config, cnn=default.cnn) == default
+    assert config.cnn == dataclasses.replace(
+        default.cnn, test_time_boxes=1, test_time_mirror=False
+    )
+    assert (default.cnn.test_time_boxes, default.cnn.test_time_mirror) == (16, True)

@@ -3,8 +3,9 @@
 All detections of a frame are cropped from the left image by their left boxes and from the right
 image by their right boxes (bilinear resize to the network's crop size,
 :mod:`vehrecon_jax.cnn.crops`)
-and run through the network as one batch (padded to a power of two, so a frame with a different
-number of vehicles reuses a compiled size). As in the paper, the keypoint and wireframe heatmaps
+and run through the network as one batch (padded to a power of two, and in chunks of
+:data:`CROP_BATCH` beyond it, so a frame with a different number of vehicles reuses a compiled
+size). As in the paper, the keypoint and wireframe heatmaps
 are taken from both crops, the viewpoint and type distributions from the left crop.
 
 The result per detection is the CNN part of :class:`vehrecon_jax.energy.observation.Observation`:
@@ -27,6 +28,7 @@ import numpy as np
 from vehrecon_jax.cnn.checkpoint import load_weights
 from vehrecon_jax.cnn.crops import crop_affine, crop_and_resize
 from vehrecon_jax.cnn.model import Architecture, MultiBranchCNN
+from vehrecon_jax.cnn.test_time import TestTimeAugmentation, average_distributions, jittered_boxes
 from vehrecon_jax.errors import InputError
 
 
@@ -50,6 +52,10 @@ class CNNPrediction:
     viewpoint_probs: np.ndarray
     viewpoint_mode: float
     type_probs: np.ndarray
+
+
+# The largest batch the network is compiled for; more crops run in chunks of it.
+CROP_BATCH = 64
 
 
 @lru_cache(maxsize=8)
@@ -141,8 +147,22 @@ class CNNPredictor:
         for j, name in enumerate(target):
             if name in own:
                 select[j, own.index(name)] = 1.0
-        other = CNNPredictor(self.arch, self.variables, self.input_size, self.meta)
+        other = self._copy()
         other._type_order = (target, select)
+        return other
+
+    test_time = TestTimeAugmentation()  # set by with_test_time; default: the own box only
+
+    def with_test_time(self, augmentation: TestTimeAugmentation) -> CNNPredictor:
+        """This network with its viewpoint and type distributions averaged over the crops of
+        ``augmentation`` (:mod:`vehrecon_jax.cnn.test_time`); the heatmaps are unchanged."""
+        other = self._copy()
+        other.test_time = augmentation
+        return other
+
+    def _copy(self) -> CNNPredictor:
+        other = CNNPredictor(self.arch, self.variables, self.input_size, self.meta)
+        other._type_order, other.test_time = self._type_order, self.test_time
         return other
 
     def _types_out(self, type_probs: np.ndarray) -> np.ndarray:
@@ -157,8 +177,14 @@ class CNNPredictor:
         return self.arch.input_channels == 4
 
     def run_crops(self, crops: np.ndarray):
-        """(N, S, S, C) float crops in [0, 1] -> heatmaps (N,S,S,C_A+4), viewpoint, type probs."""
+        """(N, S, S, C) float crops in [0, 1] -> heatmaps (N,S,S,C_A+4), viewpoint, type probs.
+
+        Batches are padded to a power of two up to :data:`CROP_BATCH` and run in chunks of it
+        beyond, so that any number of crops reuses one of a few compiled sizes."""
         n = len(crops)
+        if n > CROP_BATCH:
+            parts = [self.run_crops(crops[i : i + CROP_BATCH]) for i in range(0, n, CROP_BATCH)]
+            return tuple(np.concatenate(p) for p in zip(*parts, strict=True))
         padded = 1 << max(int(np.ceil(np.log2(max(n, 1)))), 0)
         batch = np.zeros(
             (padded, self.input_size, self.input_size, self.arch.input_channels), np.float32
@@ -231,8 +257,18 @@ class CNNPredictor:
         right = self.crops(image_right, boxes_right)
         if self.needs_disparity:  # the left map's channel: the same surface, 0.54 m apart
             right = np.concatenate([right, left[..., 3:]], axis=-1)
-        crops = np.concatenate([left, right])
-        heat, vp, ty = self.run_crops(crops)
+        augmentation = self.test_time
+        extra = np.zeros((0,) + left.shape[1:], np.float32)
+        if augmentation.active:
+            extra = self._test_time_crops(image_left, boxes_left, left, disparity, focal_baseline)
+        heat, vp, ty = self.run_crops(np.concatenate([left, right, extra]))
+        if augmentation.active:
+            # (D, crops_per_box, ...): the own box, its jittered boxes, then the mirror images
+            shape = (d, augmentation.crops_per_box - 1)
+            vp = np.concatenate([vp[:d, None], vp[2 * d :].reshape(*shape, -1)], axis=1)
+            ty = np.concatenate([ty[:d, None], ty[2 * d :].reshape(*shape, -1)], axis=1)
+            vp, ty = average_distributions(vp, ty, augmentation)
+        heat = heat[: 2 * d]
         size = heatmap_size or self.input_size
         heat = _pool(heat, size)
         heat = np.moveaxis(heat, -1, 1)  # (2D, C, h, w)
@@ -254,3 +290,19 @@ class CNNPredictor:
                 )
             )
         return out
+
+    def _test_time_crops(self, image, boxes, own, disparity, focal_baseline) -> np.ndarray:
+        """(D (crops_per_box - 1), S, S, C) the test-time crops besides the own boxes' ``own``,
+        per detection: its jittered boxes, then the mirror images of all its boxes."""
+        augmentation = self.test_time
+        out = []
+        for i, box in enumerate(boxes):
+            jittered = jittered_boxes(box, augmentation.boxes, augmentation.jitter)[1:]
+            crops = own[i : i + 1]
+            if len(jittered):
+                more = self.input_crops(image, jittered, disparity, focal_baseline)
+                crops = np.concatenate([crops, more])
+            out.append(crops[1:])
+            if augmentation.mirror:
+                out.append(crops[:, :, ::-1])
+        return np.concatenate(out).astype(np.float32)

@@ -63,8 +63,10 @@ def load_cnn(config: Config):
     if not config.cnn.enabled:
         return None
     from vehrecon_jax.cnn.infer import CNNPredictor
+    from vehrecon_jax.cnn.test_time import TestTimeAugmentation
 
     path = Path(config.cnn.weights_path)
     if not path.exists():
         raise InputError(path, "CNN weights not found ([cnn].weights)")
-    return CNNPredictor.from_weights(path)
+    augmentation = TestTimeAugmentation.of_config(config.cnn)
+    return CNNPredictor.from_weights(path).with_test_time(augmentation)
