@@ -122,6 +122,14 @@ def main() -> None:
             [(e.keypoints, np.asarray(model.faces)) for e in result.estimates],
         )
         print(f"{frame_id}: {len(result.estimates)} vehicles, timings {result.timings}")
+        for estimate in sorted(result.estimates, key=lambda e: float(e.state.translation[0])):
+            # G: x along the road ahead, y to the left; heading 0 = facing away along the road
+            x, y = (float(v) for v in estimate.state.translation)
+            print(
+                f"  {x:5.1f} m ahead, {y:+5.1f} m left: heading "
+                f"{np.degrees(float(estimate.state.heading)):+7.1f} deg, "
+                f"box {np.round(estimate.label.bbox).astype(int).tolist()}"
+            )
         if folder == "stereo2015_000046":
             (ref,) = read_labels(SHARED / folder / "ref_detection" / f"{frame_id}.txt")
             located = np.array([e.label.location for e in result.estimates])

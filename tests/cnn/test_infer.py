@@ -154,3 +154,33 @@ def test_many_crops_run_in_chunks_with_the_same_results(predictor):
         np.testing.assert_allclose(vp[i], v1[0], atol=1e-5)
         np.testing.assert_allclose(ty[i], t1[0], atol=1e-5)
         np.testing.assert_allclose(heat[i], h1[0], atol=1e-5)
+
+
+def test_shipped_weights_read_the_partly_hidden_cars_from_behind_with_test_time_crops(kitti_data):
+    """Issue 16's real frame: two parked cars of ``stereo_rcnn_demo`` seen from behind, partly
+    hidden, on the stereo detector's boxes (the pipeline's left and right boxes, as printed by
+    it): the teal car at 33 m and the dark car in front of it (a 23 px wide sliver). On the box
+    alone the network puts most of its viewpoint mass elsewhere (the teal car's answer flips
+    with a third of a pixel of its bottom edge: 212 -> 212.29 px); the default test-time crops
+    put it in the back half (vartheta within 90 deg of pi) with the mode near pi."""
+    from vehrecon_jax.cnn.test_time import TestTimeAugmentation
+    from vehrecon_jax.config import CNNConfig
+    from vehrecon_jax.data.kitti import KittiDataset
+
+    frame = KittiDataset(kitti_data / "stereo_rcnn_demo").frame("000000")
+    left, right = frame.load_stereo()
+    boxes_l = np.array([[646.0, 177.0, 689.0, 212.28824], [667.0, 190.0, 690.0, 227.93076]])
+    boxes_r = np.array([[634.8125, 177.0, 677.75, 212.28824], [652.25, 190.0, 672.375, 227.93076]])
+    shipped = CNNPredictor.from_weights(CNNConfig().weights_path)
+    tta = shipped.with_test_time(TestTimeAugmentation.of_config(CNNConfig()))
+    bins = shipped.arch.viewpoint_levels[-1]
+    centres = (np.arange(bins) + 0.5) * 2 * np.pi / bins
+    back = np.abs(centres - np.pi) < np.pi / 2
+    for own, averaged in zip(
+        shipped.predict(left, right, boxes_l, boxes_r),
+        tta.predict(left, right, boxes_l, boxes_r),
+        strict=True,
+    ):
+        assert abs(own.viewpoint_mode - np.pi) > np.radians(45)  # the premise: the box alone
+        assert averaged.viewpoint_probs[back].sum() > 0.55
+        assert abs(averaged.viewpoint_mode - np.pi) < np.radians(20)
