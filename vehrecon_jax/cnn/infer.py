@@ -292,8 +292,9 @@ class CNNPredictor:
         return out
 
     def _test_time_crops(self, image, boxes, own, disparity, focal_baseline) -> np.ndarray:
-        """(D (crops_per_box - 1), S, S, C) the test-time crops besides the own boxes' ``own``,
-        per detection: its jittered boxes, then the mirror images of all its boxes."""
+        """(D (crops_per_box - 1), S, S, C) the test-time crops other than ``own`` (the own
+        boxes' crops, already cut), per detection: its jittered boxes, then the mirror images of
+        all its boxes, the own box first (the layout :func:`average_distributions` reads)."""
         augmentation = self.test_time
         out = []
         for i, box in enumerate(boxes):

@@ -104,8 +104,8 @@ def average_distributions(
 
     Args:
       viewpoint: (D, crops_per_box, n_bins) the network's distributions, per detection in the
-        order of :func:`augmented_boxes`: the ``boxes`` crops, then (with mirroring) their mirror
-        images.
+        order of :func:`jittered_boxes` (the own box first): the ``boxes`` crops, then (with
+        mirroring) their mirror images in the same order.
       types: (D, crops_per_box, T) likewise.
     """
     n = augmentation.boxes
