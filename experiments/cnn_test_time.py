@@ -26,10 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
+from vehrecon_jax.cnn.metrics import angular_error
 from vehrecon_jax.cnn.test_time import TestTimeAugmentation
 from vehrecon_jax.config import CNNConfig, Config
 from vehrecon_jax.data.atomic import atomic_write_text
 from vehrecon_jax.data.kitti import KittiDataset
+from vehrecon_jax.detect.detection import box_iou
 from vehrecon_jax.geometry.viewpoint import viewpoint_azimuth_numpy
 from vehrecon_jax.pipeline import reconstructor_for
 
@@ -44,17 +46,6 @@ SETTINGS = {
     "16 boxes, jitter 0.05, mirror": (16, 0.05, True),
     "16 boxes, jitter 0.2, mirror": (16, 0.2, True),
 }
-
-
-def box_iou(a, b) -> float:
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - ix * iy
-    return ix * iy / union if union > 0 else 0.0
-
-
-def angular_error_deg(a: float, b: float) -> float:
-    return float(np.degrees(abs((a - b + np.pi) % (2 * np.pi) - np.pi)))
 
 
 def records(root: Path, frames: int, weights: str) -> list[dict]:
@@ -103,7 +94,7 @@ def records(root: Path, frames: int, weights: str) -> list[dict]:
                 "distance_m": float(np.hypot(t[0], t[1])),
                 "box_width_px": float(box[2] - box[0]),
                 "error_deg": {
-                    name: angular_error_deg(p[j].viewpoint_mode, truth)
+                    name: float(np.degrees(angular_error(p[j].viewpoint_mode, truth)))
                     for name, p in predictions.items()
                 },
             }

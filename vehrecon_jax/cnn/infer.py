@@ -298,12 +298,13 @@ class CNNPredictor:
         augmentation = self.test_time
         out = []
         for i, box in enumerate(boxes):
-            jittered = jittered_boxes(box, augmentation.boxes, augmentation.jitter)[1:]
             crops = own[i : i + 1]
-            if len(jittered):
-                more = self.input_crops(image, jittered, disparity, focal_baseline)
-                crops = np.concatenate([crops, more])
-            out.append(crops[1:])
+            if augmentation.boxes > 1:
+                jittered = jittered_boxes(box, augmentation.boxes, augmentation.jitter)[1:]
+                crops = np.concatenate(
+                    [crops, self.input_crops(image, jittered, disparity, focal_baseline)]
+                )
+                out.append(crops[1:])
             if augmentation.mirror:
                 out.append(crops[:, :, ::-1])
         return np.concatenate(out).astype(np.float32)
