@@ -5,7 +5,9 @@ difficulty, precision, duplicates and 2D AP (R40) at IoU 0.5 and 0.7
     python experiments/detector_eval.py --root ROOT [--frames N] [--config FILE] [--json F]
 
 Each frame runs the scene layout (disparity, points, ground, free space; timed apart) and the
-detector (``[detect] source``, default the stereo detector), nothing else. Choose detector
+detector (``[detect] source``, default the stereo detector), nothing else; with ``[detect]
+appearance_verifier`` also the vehicles' points and the CNN on their crops, which that verifier
+reads (timed apart). Choose detector
 settings on the learning scenes; run the held-out benchmark once per setting.
 """
 
@@ -21,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from vehrecon_jax.config import load_config
+from vehrecon_jax.config import appearance_verifier_path, load_config
 from vehrecon_jax.data.atomic import atomic_write_text
 from vehrecon_jax.data.kitti import KittiDataset
 from vehrecon_jax.eval.detector import DetectorFrame, detector_report, detector_table
@@ -38,7 +40,12 @@ def main(argv=None) -> int:
     config = load_config(args.config)
     dataset = KittiDataset(args.root)
     frames = [f for f in dataset.frames() if f.has_labels][: args.frames]
-    records, layout_s, detect_s = [], [], []
+    records, layout_s, detect_s, appearance_s = [], [], [], []
+    appearance = None
+    if appearance_verifier_path(config.detect) is not None:
+        from vehrecon_jax.pipeline.cache import reconstructor_for
+
+        appearance = reconstructor_for(config)
     for frame in tqdm(frames, desc="frames", unit="frame"):
         left, right = frame.load_stereo()
         rig = frame.load_calib().rig
@@ -49,6 +56,16 @@ def main(argv=None) -> int:
         started = time.perf_counter()
         detections = stages.detect(layout, rig, config.detect, labels, image_shape=left.shape[:2])
         detect_s.append(time.perf_counter() - started)
+        if appearance is not None:
+            # the frame's own path: points, the CNN on each detection's crops, the verifier
+            started = time.perf_counter()
+            kept, points, skipped = appearance.vehicle_points(layout, detections, left.shape[:2])
+            predictions = appearance.predict_cnn(left, right, rig, layout, points, screening=True)
+            detections, kept, _, _ = appearance.verify_appearance(
+                detections, kept, points, predictions, skipped
+            )
+            detections = [detections[i] for i in kept]
+            appearance_s.append(time.perf_counter() - started)
         records.append(
             DetectorFrame(
                 np.array([d.box for d in detections], dtype=np.float64).reshape(-1, 4),
@@ -64,6 +81,9 @@ def main(argv=None) -> int:
             "scene_layout_median": statistics.median(layout_s) if layout_s else None,
             "detection_median": statistics.median(detect_s) if detect_s else None,
             "detection_max": max(detect_s) if detect_s else None,
+            # the CNN on the detections' crops and the appearance verifier (its points first)
+            "appearance_median": statistics.median(appearance_s) if appearance_s else None,
+            "appearance_max": max(appearance_s) if appearance_s else None,
         },
         command=" ".join(["python", "experiments/detector_eval.py", *sys.argv[1:]]),
     )
@@ -73,6 +93,11 @@ def main(argv=None) -> int:
         f"labelled vehicles; per frame: scene layout "
         f"{report['seconds_per_frame']['scene_layout_median']:.2f} s, detection "
         f"{report['seconds_per_frame']['detection_median']:.2f} s (median)"
+        + (
+            f", CNN and appearance verifier {statistics.median(appearance_s):.2f} s (median)"
+            if appearance_s
+            else ""
+        )
     )
     if args.json:
         atomic_write_text(args.json, json.dumps(report, indent=1) + "\n")

@@ -3,7 +3,7 @@ scenes of the learning meshes only (issue 17).
 
     python experiments/learn_detector_verifier.py --root SCENES [--held-out split.json] \\
         --out vehrecon_jax/assets/detector_verifier.json [--min-precision 0.9] \\
-        [--config RULES.toml] [--threshold-root MORE_SCENES] [--drop-features a,b]
+        [--config RULES.toml] [--threshold-root MORE_SCENES] [--drop-features a,b] [--appearance]
 
 Every frame runs the scene layout and the stereo detector without verifier; each detection is a
 vehicle when it has a partner among the frame's labelled vehicles at IoU >= 0.5 (the one-to-one
@@ -12,7 +12,10 @@ threshold chosen on the last ``--val-fraction`` of them (and on every frame of
 ``--threshold-root``, if given): the lowest with the wanted precision there. ``--held-out``
 (the ``split.json`` of ``experiments/cad_split.py``) refuses scenes that show a held-out mesh.
 ``--drop-features`` leaves features out of the regression (the shipped verifier does not read
-``box_width_m``: see ``data_cards/detector_verifier.md``).
+``box_width_m``: see ``data_cards/detector_verifier.md``). ``--appearance`` adds the CNN's
+heatmap peaks on each candidate's crop (:mod:`vehrecon_jax.cnn.appearance`) and makes a verifier
+for ``[detect] appearance_verifier`` (applied after the CNN stage; data card
+``data_cards/detector_appearance_verifier.md``).
 """
 
 from __future__ import annotations
@@ -25,19 +28,24 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from vehrecon_jax.cnn.appearance import APPEARANCE_FEATURES, prediction_appearance
 from vehrecon_jax.config import load_config
 from vehrecon_jax.data.kitti import KittiDataset
 from vehrecon_jax.detect.stereo_detector import CLUSTER_FEATURES, detect_vehicles
 from vehrecon_jax.detect.verifier import choose_threshold, fit_verifier
 from vehrecon_jax.eval.detector import VEHICLE_TYPES
 from vehrecon_jax.eval.matching import match_by_iou
+from vehrecon_jax.pipeline import stages
+from vehrecon_jax.pipeline.cache import load_cnn
 from vehrecon_jax.runs.term_weights import check_split, scene_models
 from vehrecon_jax.stereo.scene_layout import scene_layout
 
 
-def labelled_detections(root: Path, config, frames: int | None, columns):
-    """(frame id per row, features (N, F) of ``columns`` of CLUSTER_FEATURES, is_vehicle (N,))
-    of the detector on ``root``."""
+def labelled_detections(root: Path, config, frames: int | None, columns, cnn=None):
+    """(frame id per row, features (N, F) of ``columns`` of the candidates' features, is_vehicle
+    (N,)) of the detector on ``root``. The features are CLUSTER_FEATURES, followed by the CNN's
+    APPEARANCE_FEATURES when ``cnn`` is given: then only the candidates with stereo points (those
+    the frame runs the CNN on; the others are skipped there before any verifier) are rows."""
     dataset = KittiDataset(root)
     ids, rows, vehicle = [], [], []
     for frame in tqdm([f for f in dataset.frames() if f.has_labels][:frames], unit="frame"):
@@ -49,11 +57,34 @@ def labelled_detections(root: Path, config, frames: int | None, columns):
         boxes = np.array([d.box for d in detections], dtype=np.float64).reshape(-1, 4)
         gt = np.array([x.bbox for x in labels], dtype=np.float64).reshape(-1, 4)
         matched = {d for d, _, _ in match_by_iou(boxes, gt, 0.5)}
-        for index, detection in enumerate(detections):
+        features = {i: list(d.features) for i, d in enumerate(detections)}
+        if cnn is not None:
+            kept, points, _ = stages.vehicle_points(
+                layout, detections, left.shape[:2], config.scene
+            )
+            predictions = (
+                cnn.predict(
+                    left,
+                    right,
+                    np.stack([o.left_box for o in points]),
+                    np.stack([o.right_box for o in points]),
+                    heatmap_size=config.energy.heatmap_size,
+                    disparity=layout.disparity,
+                    focal_baseline=rig.fx * rig.baseline,
+                )
+                if kept
+                else []
+            )
+            features = {
+                i: features[i] + list(prediction_appearance(p))
+                for i, p in zip(kept, predictions, strict=True)
+            }
+        for index in sorted(features):
             ids.append(frame.id)
-            rows.append(detection.features)
+            rows.append(features[index])
             vehicle.append(index in matched)
-    features = np.array(rows, dtype=np.float64).reshape(len(vehicle), len(CLUSTER_FEATURES))
+    width = len(CLUSTER_FEATURES) + (len(APPEARANCE_FEATURES) if cnn is not None else 0)
+    features = np.array(rows, dtype=np.float64).reshape(len(vehicle), width)
     return ids, features[:, columns], np.array(vehicle, dtype=bool)
 
 
@@ -81,21 +112,33 @@ def main(argv=None) -> int:
         help="comma-separated CLUSTER_FEATURES the verifier must not read (e.g. box_width_m, "
         "which depends on the car's heading to the camera)",
     )
+    parser.add_argument(
+        "--appearance",
+        action="store_true",
+        help="also read the CNN's heatmap peaks on each candidate's crop (APPEARANCE_FEATURES; "
+        "the config's CNN): a verifier for [detect] appearance_verifier, applied after the CNN",
+    )
     args = parser.parse_args(argv)
+    available = CLUSTER_FEATURES + (APPEARANCE_FEATURES if args.appearance else ())
     dropped = [n.strip() for n in args.drop_features.split(",") if n.strip()]
-    unknown = sorted(set(dropped) - set(CLUSTER_FEATURES))
+    unknown = sorted(set(dropped) - set(available))
     if unknown:
-        parser.error(f"--drop-features: unknown {unknown} (known: {', '.join(CLUSTER_FEATURES)})")
-    names = tuple(n for n in CLUSTER_FEATURES if n not in dropped)
+        parser.error(f"--drop-features: unknown {unknown} (known: {', '.join(available)})")
+    names = tuple(n for n in available if n not in dropped)
     if not names:
         parser.error("--drop-features: every feature dropped, nothing left to learn from")
-    columns = [CLUSTER_FEATURES.index(n) for n in names]
+    columns = [available.index(n) for n in names]
     if args.held_out is not None:
         check_split(args.root, args.held_out)
         if args.threshold_root is not None:
             check_split(args.threshold_root, args.held_out)
     config = load_config(args.config)
-    ids, features, vehicle = labelled_detections(args.root, config, args.frames, columns)
+    cnn = None
+    if args.appearance:
+        cnn = load_cnn(config)
+        if cnn is None:
+            parser.error("--appearance reads the CNN's heatmaps, but the config turns it off")
+    ids, features, vehicle = labelled_detections(args.root, config, args.frames, columns, cnn)
     frame_ids = sorted(set(ids))
     n_val = max(1, int(round(args.val_fraction * len(frame_ids))))
     val_frames = set(frame_ids[-n_val:])
@@ -113,10 +156,20 @@ def main(argv=None) -> int:
         "min_precision": args.min_precision,
         "l2": args.l2,
         "dropped_features": dropped,
+        "appearance": bool(args.appearance),
+        "cnn": (
+            {
+                "weights": config.cnn.weights,
+                "weights_name": Path(config.cnn.weights_path).name,
+                "heatmap_size": config.energy.heatmap_size,
+            }
+            if args.appearance
+            else None
+        ),
         "detect_rules": {
             k: v
             for k, v in dataclasses.asdict(config.detect).items()
-            if k not in ("source", "label_types", "verifier")
+            if k not in ("source", "label_types", "verifier", "appearance_verifier")
         },
     }
     verifier = fit_verifier(features[~val], vehicle[~val], names, args.l2, provenance)
@@ -124,7 +177,7 @@ def main(argv=None) -> int:
     y_val = vehicle[val]
     if args.threshold_root is not None:
         extra_ids, extra, extra_vehicle = labelled_detections(
-            args.threshold_root, config, None, columns
+            args.threshold_root, config, None, columns, cnn
         )
         p_val = np.concatenate([p_val, verifier.probability(extra)])
         y_val = np.concatenate([y_val, extra_vehicle])

@@ -47,6 +47,11 @@ ASSETS = {
         "detector_verifier.md",
         "learned check of the stereo detector's clusters (opt-in)",
     ),
+    "detector_appearance_verifier.json": AssetTerms(
+        NON_COMMERCIAL,
+        "detector_appearance_verifier.md",
+        "learned check of each stereo detection from its geometry and the CNN's heatmaps",
+    ),
     "cnn_narrow_scene_templates": AssetTerms(
         NON_COMMERCIAL,
         "cnn_narrow_scene_templates.md",

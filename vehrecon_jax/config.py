@@ -396,6 +396,11 @@ class DetectConfig:
     # learned check of the stereo detector's clusters (beyond the paper; detect/verifier.py):
     # "" (off), "shipped" (vehrecon_jax/assets/detector_verifier.json) or a path
     verifier: str = ""
+    # learned check of each stereo detection after the CNN stage, from its cluster's geometry and
+    # the CNN's heatmap peaks (beyond the paper; cnn/appearance.py, pipeline/stages.py
+    # verify_appearance): "" (off), "shipped" (vehrecon_jax/assets/detector_appearance_verifier
+    # .json) or a path; needs the CNN ([cnn] weights)
+    appearance_verifier: str = ""
 
     def __post_init__(self):
         if not self.source:
@@ -418,6 +423,7 @@ class DetectConfig:
 
 
 SHIPPED_VERIFIER = Path(__file__).parent / "assets" / "detector_verifier.json"
+SHIPPED_APPEARANCE_VERIFIER = Path(__file__).parent / "assets" / "detector_appearance_verifier.json"
 
 
 def verifier_path(detect: DetectConfig) -> Path | None:
@@ -427,6 +433,15 @@ def verifier_path(detect: DetectConfig) -> Path | None:
     if not name or name.lower() == "none":
         return None
     return SHIPPED_VERIFIER if name.lower() == "shipped" else Path(name)
+
+
+def appearance_verifier_path(detect: DetectConfig) -> Path | None:
+    """The verifier file of ``[detect] appearance_verifier`` ("shipped":
+    :data:`SHIPPED_APPEARANCE_VERIFIER`), or None when it is off."""
+    name = detect.appearance_verifier.strip()
+    if not name or name.lower() == "none":
+        return None
+    return SHIPPED_APPEARANCE_VERIFIER if name.lower() == "shipped" else Path(name)
 
 
 def smc_for_variant(smc: SMCConfig, variant: str) -> SMCConfig:

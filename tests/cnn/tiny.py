@@ -24,9 +24,9 @@ def random_batch(n: int, seed: int = 0, size: int = SIZE, n_keypoints: int = 36)
     }
 
 
-def tiny_predictor(folder, seed: int = 0):
+def tiny_predictor(folder, seed: int = 0, type_names=tuple("abcdefg")):
     """A CNNPredictor of :data:`TINY` with random weights (key ``seed``) saved to ``folder``,
-    types ``a`` .. ``g``."""
+    types ``type_names`` (seven; default ``a`` .. ``g``)."""
     import jax
 
     from vehrecon_jax.cnn.checkpoint import save_weights
@@ -34,5 +34,5 @@ def tiny_predictor(folder, seed: int = 0):
     from vehrecon_jax.cnn.model import init_variables
 
     variables = init_variables(TINY, jax.random.key(seed), SIZE)
-    save_weights(folder, variables, TINY, SIZE, {"type_names": list("abcdefg")})
+    save_weights(folder, variables, TINY, SIZE, {"type_names": list(type_names)})
     return CNNPredictor.from_weights(folder)

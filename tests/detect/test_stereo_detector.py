@@ -154,3 +154,59 @@ def test_real_frames_verified(kitti_data):
     ]
     found = [k for p in partners for k in p[:1]]
     assert len(set(found)) >= 5 and len(found) == len(set(found)) == len(detections)
+
+
+@pytest.mark.shared
+@pytest.mark.slow
+def test_real_frames_appearance_verifier(kitti_data):
+    """The detector of experiments/configs/detector/appearance.toml (the verified rules, then the
+    appearance verifier on the shipped CNN's heatmaps): on 000046 the crossing car and nothing
+    else (the keep-right sign that the cluster verifier keeps is dropped); on stereo_rcnn_demo
+    every parked car whose body is in view once, nothing else (the car hidden behind the red one,
+    a 23 px sliver, is dropped)."""
+    from pathlib import Path
+
+    from vehrecon_jax.config import load_config
+    from vehrecon_jax.data.kitti import read_calib, read_stereo_pair
+    from vehrecon_jax.pipeline.cache import reconstructor_for
+
+    config = load_config(
+        Path(__file__).resolve().parents[2] / "experiments/configs/detector/appearance.toml"
+    )
+    reconstructor = reconstructor_for(config)
+
+    def detections_of(root, frame):
+        left, right = read_stereo_pair(root / f"image_2/{frame}.png", root / f"image_3/{frame}.png")
+        rig = read_calib(root / f"calib/{frame}.txt").rig
+        layout = reconstructor.layout(left, right, rig)
+        detections = reconstructor.detect(layout, rig)
+        kept, points, skipped = reconstructor.vehicle_points(layout, detections, left.shape[:2])
+        predictions = reconstructor.predict_cnn(left, right, rig, layout, points, screening=True)
+        detections, kept, _, _ = reconstructor.verify_appearance(
+            detections, kept, points, predictions, skipped
+        )
+        return [detections[i] for i in kept]
+
+    from vehrecon_jax.data.kitti import read_labels
+
+    root = kitti_data / "stereo2015_000046"
+    reference = read_labels(root / "ref_detection/000046_10.txt")[0].bbox
+    (car_46,) = detections_of(root, "000046_10")
+    assert box_iou(car_46.box, reference) >= 0.7
+
+    detections = detections_of(kitti_data / "stereo_rcnn_demo", "000000")
+    parked = [  # as in test_real_frames, read off image_2 by eye, and one more beyond them
+        (826, 185, 1241, 374),
+        (735, 185, 905, 308),
+        (685, 180, 770, 255),
+        (647, 178, 690, 212),
+        (470, 181, 541, 235),
+        (634, 178, 651, 205),  # dark car at about 43 m, beyond the teal one
+    ]
+    partners = [
+        [k for k, box in enumerate(parked) if box_iou(d.box, box) >= 0.5] for d in detections
+    ]
+    found = [k for p in partners for k in p[:1]]
+    assert sorted(found) == list(range(len(parked))) and len(detections) == len(parked)
+    hidden = (670, 178, 720, 225)  # the dark car behind the red one
+    assert all(box_iou(d.box, hidden) < 0.5 for d in detections)

@@ -118,3 +118,59 @@ def test_the_shipped_verifier_goes_with_the_verified_config():
     assert verifier.feature_names == tuple(n for n in CLUSTER_FEATURES if n != "box_width_m")
     assert rules_differ(verifier, config.detect) == []
     assert 0.0 < verifier.threshold < 1.0
+
+
+def test_the_shipped_appearance_verifier_goes_with_its_config():
+    """experiments/configs/detector/appearance.toml turns the appearance verifier on (and the
+    cluster verifier off) with the rules its candidates were made with; it reads the cluster's
+    geometry (no box width) and the CNN's heatmap peaks, of the shipped CNN at the default
+    heatmap size."""
+    from pathlib import Path
+
+    from vehrecon_jax.cnn.appearance import APPEARANCE_FEATURES
+    from vehrecon_jax.config import (
+        SHIPPED_APPEARANCE_VERIFIER,
+        appearance_verifier_path,
+        load_config,
+    )
+    from vehrecon_jax.detect.stereo_detector import CLUSTER_FEATURES
+    from vehrecon_jax.detect.verifier import rules_differ
+
+    config = load_config(
+        Path(__file__).resolve().parents[2] / "experiments/configs/detector/appearance.toml"
+    )
+    assert appearance_verifier_path(config.detect) == SHIPPED_APPEARANCE_VERIFIER
+    assert config.detect.verifier == ""
+    verifier = load_verifier(SHIPPED_APPEARANCE_VERIFIER)
+    assert (
+        verifier.feature_names
+        == tuple(n for n in CLUSTER_FEATURES if n != "box_width_m") + APPEARANCE_FEATURES
+    )
+    assert rules_differ(verifier, config.detect) == []
+    assert verifier.provenance["cnn"] == {
+        "weights": "shipped",
+        "weights_name": Path(config.cnn.weights_path).name,
+        "heatmap_size": config.energy.heatmap_size,
+    }
+    assert verifier.provenance["min_precision"] == 0.95 and 0.0 < verifier.threshold < 1.0
+    # more of the parts the CNN sees, more likely a vehicle (the linear weights of both
+    # keypoint peaks are positive)
+    names = verifier.feature_names
+    for name in ("keypoint_top8_peak", "keypoint_mean_peak"):
+        assert verifier.weights[names.index(name)] > 0
+
+
+def test_appearance_verifier_path():
+    from vehrecon_jax.config import (
+        SHIPPED_APPEARANCE_VERIFIER,
+        DetectConfig,
+        appearance_verifier_path,
+    )
+
+    assert appearance_verifier_path(DetectConfig()) is None
+    assert appearance_verifier_path(DetectConfig(appearance_verifier="none")) is None
+    assert (
+        appearance_verifier_path(DetectConfig(appearance_verifier=" shipped "))
+        == SHIPPED_APPEARANCE_VERIFIER
+    )
+    assert str(appearance_verifier_path(DetectConfig(appearance_verifier="a/v.json"))) == "a/v.json"

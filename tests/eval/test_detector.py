@@ -105,3 +105,20 @@ def test_a_runs_detector_boxes_are_read_back(tmp_path):
     assert report["by_overlap"]["0.5"]["recall_percent"]["hard"] == pytest.approx(200 / 3)
     _run_json(pred, "000000", [EASY.bbox], [HARD.bbox], with_skipped_boxes=False)
     assert run_detector_frames(pred, gt) is None  # an older run: skipped boxes unknown
+
+
+def test_detections_the_appearance_verifier_rejected_are_not_detector_output(tmp_path):
+    from vehrecon_jax.data.kitti import write_labels
+    from vehrecon_jax.eval.detector import run_detector_frames
+
+    gt = tmp_path / "gt"
+    (gt / "label_2").mkdir(parents=True)
+    write_labels(gt / "label_2" / "000000.txt", [EASY, HARD])
+    pred = tmp_path / "pred"
+    _run_json(pred, "000000", [EASY.bbox], [HARD.bbox, (0.0, 0.0, 30.0, 30.0)])
+    path = pred / "json" / "000000.json"
+    document = json.loads(path.read_text())
+    document["skipped_detections"][1]["rejected"] = True  # a wall the verifier dropped
+    path.write_text(json.dumps(document))
+    (frame,) = run_detector_frames(pred, gt)
+    np.testing.assert_allclose(frame.boxes, [EASY.bbox, HARD.bbox])

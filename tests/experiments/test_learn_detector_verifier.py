@@ -25,3 +25,27 @@ def test_bad_feature_lists_are_refused_before_any_work(tmp_path, capsys, dropped
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_appearance_features_are_known_only_with_appearance(tmp_path, capsys):
+    """The CNN's heatmap peaks are features only with --appearance (without it their names are
+    unknown); with it they are named and dropped like the cluster features."""
+    from vehrecon_jax.cnn.appearance import APPEARANCE_FEATURES
+
+    script = load_script("learn_detector_verifier")
+    out = tmp_path / "v.json"
+    base = ["--root", str(tmp_path / "absent"), "--out", str(out)]
+    with pytest.raises(SystemExit) as exit_info:
+        script.main([*base, "--drop-features", APPEARANCE_FEATURES[0]])
+    assert exit_info.value.code == 2 and APPEARANCE_FEATURES[0] in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:
+        script.main(
+            [
+                *base,
+                "--appearance",
+                "--drop-features",
+                ",".join(APPEARANCE_FEATURES) + "," + ",".join(CLUSTER_FEATURES),
+            ]
+        )
+    assert exit_info.value.code == 2 and "nothing left" in capsys.readouterr().err
+    assert not out.exists()

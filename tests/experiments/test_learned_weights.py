@@ -55,14 +55,18 @@ def test_learned_on_the_learning_part_only(variant, shared_data):
     assert report["vehicles"] >= 50
 
 
-def test_detector_verifier_learned_on_the_learning_part_only(shared_data):
-    """The shipped detector verifier's scenes show learning meshes only (its provenance)."""
-    from vehrecon_jax.config import SHIPPED_VERIFIER
+@pytest.mark.parametrize("which", ["cluster", "appearance"])
+def test_detector_verifier_learned_on_the_learning_part_only(shared_data, which):
+    """The shipped detector verifiers' scenes show learning meshes only (their provenance)."""
+    from vehrecon_jax.cnn.appearance import APPEARANCE_FEATURES
+    from vehrecon_jax.config import SHIPPED_APPEARANCE_VERIFIER, SHIPPED_VERIFIER
     from vehrecon_jax.detect.stereo_detector import CLUSTER_FEATURES
     from vehrecon_jax.detect.verifier import ClusterVerifier
 
-    verifier = ClusterVerifier.load(SHIPPED_VERIFIER)
-    assert set(verifier.feature_names) <= set(CLUSTER_FEATURES)
+    path = SHIPPED_VERIFIER if which == "cluster" else SHIPPED_APPEARANCE_VERIFIER
+    verifier = ClusterVerifier.load(path)
+    readable = CLUSTER_FEATURES + (APPEARANCE_FEATURES if which == "appearance" else ())
+    assert set(verifier.feature_names) <= set(readable)
     split = load_script("cad_split").split_models(list_cad_models(shared_data / "cad"))
     learn = {e.model_id for e in split["learn"]}
     held_out = {e.model_id for e in split["benchmark"]}

@@ -162,3 +162,154 @@ def test_the_pipeline_runs_the_variants_sampler(monkeypatch, demo_root):  # noqa
         with pytest.raises(Stop):
             Reconstructor(config, model=model).reconstruct_frame(left, right, frame.load_calib())
         assert seen[-1].refine is refines and seen[-1] == config.sampler
+
+
+class PeakCNN:
+    """A stand-in CNN whose keypoint maps on detection ``i``'s crop peak at ``peaks[i]``
+    (uniform viewpoint and type distributions): what the appearance verifier reads."""
+
+    def __init__(self, peaks):
+        self.peaks = peaks
+
+    def predict(self, left, right, boxes_left, boxes_right, heatmap_size=None, **kwargs):
+        from vehrecon_jax.cnn.infer import CNNPrediction
+
+        size = heatmap_size or 8
+        out = []
+        for i, (box_l, box_r) in enumerate(zip(boxes_left, boxes_right, strict=True)):
+            keypoints = np.zeros((2, 36, size, size), np.float32)
+            keypoints[:, :, 1, 1] = self.peaks[i % len(self.peaks)]
+            out.append(
+                CNNPrediction(
+                    keypoint_heatmaps=keypoints,
+                    wireframe_heatmaps=np.zeros((2, 4, size, size), np.float32),
+                    heatmap_boxes=np.stack([box_l, box_r]),
+                    crop_to_image=np.zeros((2, 2, 3)),
+                    viewpoint_probs=np.full(64, 1 / 64, np.float32),
+                    viewpoint_mode=0.0,
+                    type_probs=np.full(6, 1 / 6, np.float32),
+                )
+            )
+        return out
+
+
+def _peak_verifier(path):
+    """p(vehicle) = sigmoid(20 (keypoint_top8_peak - 0.5)): 0.9 -> ~1, 0.1 -> ~0; threshold 0.5."""
+    from vehrecon_jax.detect.verifier import ClusterVerifier
+
+    ClusterVerifier(
+        ("keypoint_top8_peak",), np.zeros(1), np.ones(1), np.array([20.0, 0.0]), -10.0, 0.5, {}
+    ).save(path)
+    return str(path)
+
+
+def test_appearance_verifier_drops_what_the_cnn_does_not_see_as_a_vehicle(
+    monkeypatch,
+    tmp_path,
+    demo_root,  # noqa: F811
+):
+    """The frame runs the verifier after the CNN: the detection whose crop the CNN sees no parts
+    on goes to ``skipped`` with the reason, the others reach the sampler rescored by p(vehicle)
+    (so the devkit's AP ranks by it); with the verifier off all reach the sampler."""
+    from vehrecon_jax.pipeline import frame as frame_module
+
+    class Stop(Exception):
+        pass
+
+    seen = []
+
+    def capture(key, initials, observations, energy_fn, config, **kwargs):
+        seen.append(len(observations))
+        raise Stop
+
+    monkeypatch.setattr(frame_module, "infer_vehicles", capture)
+    frame = KittiDataset(demo_root.parent).frame("000000")
+    left, right = frame.load_stereo()
+    rig = frame.load_calib().rig
+    model = load_shape_model()
+    plain = load_config(overrides={"smc": SMALL_SMC})
+    verified = load_config(
+        overrides={
+            "smc": SMALL_SMC,
+            "detect": {"appearance_verifier": _peak_verifier(tmp_path / "v.json")},
+        }
+    )
+    reconstructor = Reconstructor(verified, model=model, cnn=PeakCNN([0.9, 0.1]))
+    layout = reconstructor.layout(left, right, rig)
+    detections = reconstructor.detect(layout, rig)
+    kept, points, skipped = reconstructor.vehicle_points(layout, detections, left.shape[:2])
+    assert len(kept) >= 2  # the demo frame has several cars
+    predictions = reconstructor.predict_cnn(left, right, rig, layout, points)
+    rescored, kept_after, points_after, predictions_after = reconstructor.verify_appearance(
+        detections, kept, points, predictions, skipped
+    )
+    assert kept_after == kept[0::2]
+    assert len(points_after) == len(predictions_after) == len(kept_after)
+    for index in kept_after:
+        assert rescored[index].score == pytest.approx(1 / (1 + np.exp(-8.0)))
+        assert rescored[index].box == detections[index].box
+    reasons = dict(skipped)
+    for index in kept[1::2]:
+        assert reasons[index].startswith("appearance verifier: p(vehicle) 0.000 < 0.500")
+
+    for config, expected in ((verified, len(kept[0::2])), (plain, len(kept))):
+        with pytest.raises(Stop):
+            Reconstructor(config, model=model, cnn=PeakCNN([0.9, 0.1])).reconstruct_frame(
+                left, right, rig
+            )
+        assert seen[-1] == expected
+
+
+def test_appearance_verifier_needs_the_cnn(tmp_path):
+    config = load_config(
+        overrides={"detect": {"appearance_verifier": _peak_verifier(tmp_path / "v.json")}}
+    )
+    with pytest.raises(InputError, match="appearance_verifier.*CNN is off"):
+        Reconstructor(config, model=load_shape_model(), cnn=None)
+
+
+def test_the_verifier_screens_with_one_crop_and_its_heatmaps_are_the_full_predictions(
+    tmp_path,
+    demo_root,  # noqa: F811
+):
+    """With test-time crops and the appearance verifier, the frame first runs the network on the
+    own boxes only: the heatmaps (all the verifier reads) equal those of the full prediction,
+    which the kept detections get afterwards; the distributions are the own box's."""
+    from tests.cnn.tiny import tiny_predictor
+    from vehrecon_jax.cnn.test_time import TestTimeAugmentation
+
+    frame = KittiDataset(demo_root.parent).frame("000000")
+    left, right = frame.load_stereo()
+    rig = frame.load_calib().rig
+    model = load_shape_model()
+    names = (tuple(model.type_names) + tuple("abcdefg"))[:7]
+    cnn = tiny_predictor(tmp_path / "cnn", type_names=names)
+    cnn = cnn.with_test_time(TestTimeAugmentation(4, 0.05, True))
+    config = load_config(
+        overrides={
+            "smc": SMALL_SMC,
+            "detect": {"appearance_verifier": _peak_verifier(tmp_path / "v.json")},
+        }
+    )
+    reconstructor = Reconstructor(config, model=model, cnn=cnn)
+    layout = reconstructor.layout(left, right, rig)
+    detections = reconstructor.detect(layout, rig)
+    _, points, _ = reconstructor.vehicle_points(layout, detections, left.shape[:2])
+    screened = reconstructor.predict_cnn(left, right, rig, layout, points, screening=True)
+    full = reconstructor.predict_cnn(left, right, rig, layout, points)
+    own = reconstructor.cnn.with_test_time(TestTimeAugmentation()).predict(
+        left,
+        right,
+        np.stack([o.left_box for o in points]),
+        np.stack([o.right_box for o in points]),
+        heatmap_size=config.energy.heatmap_size,
+        disparity=layout.disparity,
+        focal_baseline=rig.fx * rig.baseline,
+    )
+    for s, f, o in zip(screened, full, own, strict=True):
+        np.testing.assert_allclose(s.keypoint_heatmaps, f.keypoint_heatmaps, atol=1e-5)
+        np.testing.assert_allclose(s.wireframe_heatmaps, f.wireframe_heatmaps, atol=1e-5)
+        np.testing.assert_allclose(s.viewpoint_probs, o.viewpoint_probs, atol=1e-6)
+    assert not np.allclose(screened[0].viewpoint_probs, full[0].viewpoint_probs, atol=1e-6)
+    # without the verifier there is no screening pass
+    assert Reconstructor(load_config(), model=model, cnn=cnn)._screening_cnn is None

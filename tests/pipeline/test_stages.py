@@ -48,3 +48,41 @@ def test_the_verifier_rescores_and_filters(layout, tmp_path):
     assert all(d.score == pytest.approx(1 / (1 + np.exp(-2.0))) for d in kept)
     drop_all = DetectConfig(verifier=str(_verifier(tmp_path / "b.json", 0.5, bias=-2.0)))
     assert stages.detect(layout, RIG, drop_all) == []
+
+
+def test_appearance_verifier_reads_geometry_and_heatmap_peaks_by_name():
+    """verify_appearance joins the cluster features and the CNN's heatmap peaks and lets the
+    verifier pick its columns by name; a detection without cluster features (labels, a file) or
+    without a prediction is not judged (None)."""
+    from types import SimpleNamespace
+
+    from vehrecon_jax.detect.detection import Detection
+
+    # p = sigmoid(2 length_m - 3 keypoint_top8_peak)
+    verifier = ClusterVerifier(
+        ("keypoint_top8_peak", "length_m"),
+        np.zeros(2),
+        np.ones(2),
+        np.array([-3.0, 2.0, 0.0, 0.0]),
+        0.0,
+        0.5,
+        {},
+    )
+    features = np.zeros(len(CLUSTER_FEATURES))
+    features[CLUSTER_FEATURES.index("length_m")] = 0.25
+    box = (10.0, 10.0, 50.0, 40.0)
+    stereo = Detection(box=box, features=tuple(features))
+    labelled = Detection(box=box)
+    keypoints = np.zeros((2, 36, 4, 4))
+    keypoints[0, :, 0, 0] = 0.5  # the left crop's peaks; the right crop's are not read
+    keypoints[1, :, 0, 0] = 1.0
+    prediction = SimpleNamespace(
+        keypoint_heatmaps=keypoints, wireframe_heatmaps=np.ones((2, 4, 4, 4))
+    )
+    p = stages.verify_appearance(
+        [stereo, labelled, stereo], [prediction, prediction, None], verifier
+    )
+    assert p[0] == pytest.approx(1 / (1 + np.exp(-(2 * 0.25 - 3 * 0.5))))
+    assert p[1] is None and p[2] is None
+    with pytest.raises(ValueError, match="one CNN prediction per detection"):
+        stages.verify_appearance([stereo], [], verifier)

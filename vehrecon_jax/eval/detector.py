@@ -168,8 +168,9 @@ def run_detector_frames(
 ) -> list[DetectorFrame] | None:
     """The detector's boxes of a ``vehrecon reconstruct`` run, from ``OUT/json/<id>.json``
     (every fitted vehicle's ``detection_box`` and score, and the boxes of the detections that
-    were skipped for want of points), paired with the labels of ``gt_root``; None when the run
-    has no such files or they predate the skipped boxes (runs before 2026-12-21)."""
+    were skipped for want of points; not those ``[detect] appearance_verifier`` rejected),
+    paired with the labels of ``gt_root``; None when the run has no such files or they predate
+    the skipped boxes (runs before 2026-12-21)."""
     from vehrecon_jax.data.kitti import read_labels
     from vehrecon_jax.eval.kitti_results import resolve_label_root
 
@@ -191,6 +192,8 @@ def run_detector_frames(
         for skipped in document.get("skipped_detections", []):
             if "box" not in skipped:
                 return None
+            if skipped.get("rejected", False):  # the appearance verifier's: not output
+                continue
             boxes.append(skipped["box"])
             scores.append(skipped["score"])
         out.append(

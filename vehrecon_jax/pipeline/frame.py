@@ -23,7 +23,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from vehrecon_jax.config import Config, EnergyConfig
+from vehrecon_jax.config import Config, EnergyConfig, appearance_verifier_path
 from vehrecon_jax.data.kitti import Calibration, Label
 from vehrecon_jax.detect.detection import Detection
 from vehrecon_jax.energy.observation import Observation
@@ -112,6 +112,46 @@ def cnn_in_model_types(cnn, model: ShapeModel, weights_source: str):
     return cnn.with_type_order(model.type_names)
 
 
+#: The start of the reason a detection the appearance verifier rejects is skipped for (a
+#: frame's JSON marks those ``"rejected": true``: not detector output, unlike the detections
+#: skipped for want of points).
+REJECTED_BY_VERIFIER = "appearance verifier: "
+
+
+def _appearance_verifier(config: Config, cnn):
+    """The ``[detect] appearance_verifier`` of ``config`` (None when off); it reads the CNN's
+    heatmaps, so it needs one."""
+    path = appearance_verifier_path(config.detect)
+    if path is None:
+        return None
+    if cnn is None:
+        raise InputError(
+            "[detect] appearance_verifier",
+            f"{path} reads the CNN's heatmaps, but the CNN is off ([cnn] weights); turn the CNN "
+            'on or set appearance_verifier = ""',
+        )
+    from vehrecon_jax.detect.verifier import verifier_for
+
+    verifier = verifier_for(path, config.detect)
+    learned = verifier.provenance.get("cnn") or {}
+    now = {
+        "weights_name": Path(config.cnn.weights_path).name,
+        "heatmap_size": config.energy.heatmap_size,
+    }
+    changed = [
+        f"{k}: {learned[k]} -> {v}" for k, v in now.items() if k in learned and learned[k] != v
+    ]
+    if changed:
+        # the heatmap peaks it reads are another network's, or pooled to another size
+        log.warning(
+            "%s was learned on the heatmaps of another CNN setting (%s): its probabilities may "
+            "not mean what they did there",
+            path,
+            ", ".join(changed),
+        )
+    return verifier
+
+
 class Reconstructor:
     """The method with its expensive parts loaded once; call :meth:`reconstruct_frame`.
 
@@ -142,6 +182,15 @@ class Reconstructor:
         if cnn is not None:
             cnn = cnn_in_model_types(cnn, model, config.cnn.weights_path or "CNN weights")
         self.cnn = cnn
+        self.appearance_verifier = _appearance_verifier(config, cnn)
+        # the verifier reads the own box's heatmaps only: with test-time crops, the frame asks
+        # this one-crop network first and the full one only for the detections it keeps
+        self._screening_cnn = None
+        if self.appearance_verifier is not None and getattr(cnn, "test_time", None) is not None:
+            if cnn.test_time.active:
+                from vehrecon_jax.cnn.test_time import TestTimeAugmentation
+
+                self._screening_cnn = cnn.with_test_time(TestTimeAugmentation())
         self.energy_config = energy_config_for(config.energy, has_cnn=cnn is not None)
         self.energy_fn = make_energy_fn(model, self.energy_config)
         energy_config = self.energy_config
@@ -178,6 +227,59 @@ class Reconstructor:
     def total_energy(self, terms: dict[str, float]) -> float:
         """The weighted total of one vehicle's unweighted terms (this energy's weights)."""
         return weighted_sum(self.energy_config, terms)
+
+    def predict_cnn(
+        self, left, right, rig: StereoRig, layout: SceneLayout, stereo_obs, screening=False
+    ) -> list:
+        """The CNN's prediction for each vehicle's crops (None each without a CNN).
+        ``screening``: the network on the own boxes only, without test-time crops, when the
+        appearance verifier is on (its heatmaps are those of the full prediction; its viewpoint
+        and type distributions are the own box's)."""
+        if self.cnn is None or not stereo_obs:
+            return [None] * len(stereo_obs)
+        cnn = self._screening_cnn if screening and self._screening_cnn is not None else self.cnn
+        return cnn.predict(
+            left,
+            right,
+            np.stack([o.left_box for o in stereo_obs]),
+            np.stack([o.right_box for o in stereo_obs]),
+            heatmap_size=self.config.energy.heatmap_size,
+            disparity=layout.disparity,
+            focal_baseline=rig.fx * rig.baseline,
+        )
+
+    def verify_appearance(self, detections, kept, stereo_obs, predictions, skipped):
+        """``[detect] appearance_verifier`` on the detections ``kept`` (indices into
+        ``detections``, with their points ``stereo_obs`` and CNN ``predictions``): returns
+        (detections, kept, stereo_obs, predictions) with those it keeps, each rescored by its
+        probability; the others join ``skipped`` (in place) with the reason. Without an
+        appearance verifier everything passes."""
+        verifier = self.appearance_verifier
+        if verifier is None or not kept:
+            return list(detections), list(kept), list(stereo_obs), list(predictions)
+        probabilities = stages.verify_appearance(
+            [detections[i] for i in kept], predictions, verifier
+        )
+        detections = list(detections)
+        keep = []
+        for j, (index, p) in enumerate(zip(kept, probabilities, strict=True)):
+            if p is None:
+                keep.append(j)
+                continue
+            detections[index] = dataclasses.replace(detections[index], score=p)
+            if p >= verifier.threshold:
+                keep.append(j)
+            else:
+                skipped.append(
+                    (index, f"{REJECTED_BY_VERIFIER}p(vehicle) {p:.3f} < {verifier.threshold:.3f}")
+                )
+        skipped.sort()
+        return (
+            detections,
+            [kept[j] for j in keep],
+            [stereo_obs[j] for j in keep],
+            [predictions[j] for j in keep],
+        )
 
     # -- the frame ------------------------------------------------------------------------------
 
@@ -227,24 +329,27 @@ class Reconstructor:
             )
         detections = list(detections)
         kept, stereo_obs, skipped = self.vehicle_points(layout, detections, image_shape)
+        timings["detection_s"] = time.perf_counter() - started
+
+        # the CNN, and the appearance verifier on its heatmaps (counted as detection); with
+        # test-time crops the verifier reads a one-crop pass and only the kept detections get
+        # the full prediction
+        started = time.perf_counter()
+        screening = self._screening_cnn is not None
+        predictions = self.predict_cnn(left, right, rig, layout, stereo_obs, screening)
+        timings["cnn_s"] = time.perf_counter() - started
+        started = time.perf_counter()
+        detections, kept, stereo_obs, predictions = self.verify_appearance(
+            detections, kept, stereo_obs, predictions, skipped
+        )
         kept_detections = [detections[i] for i in kept]
         if config.scene.clear_under_vehicles and kept:
             layout = stages.free_space_for_prior(layout, kept_detections, image_shape, config)
-        timings["detection_s"] = time.perf_counter() - started
-
-        started = time.perf_counter()
-        predictions = [None] * len(kept)
-        if self.cnn is not None and kept:
-            predictions = self.cnn.predict(
-                left,
-                right,
-                np.stack([o.left_box for o in stereo_obs]),
-                np.stack([o.right_box for o in stereo_obs]),
-                heatmap_size=config.energy.heatmap_size,
-                disparity=layout.disparity,
-                focal_baseline=rig.fx * rig.baseline,
-            )
-        timings["cnn_s"] = time.perf_counter() - started
+        timings["detection_s"] += time.perf_counter() - started
+        if screening and kept:
+            started = time.perf_counter()
+            predictions = self.predict_cnn(left, right, rig, layout, stereo_obs)
+            timings["cnn_s"] += time.perf_counter() - started
 
         observations = [
             vehicle_observation(layout, rig, stereo, self.model, config, prediction)

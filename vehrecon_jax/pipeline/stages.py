@@ -7,6 +7,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 from vehrecon_jax.config import Config, DetectConfig, SceneConfig, verifier_path
 from vehrecon_jax.data.kitti import Label
 from vehrecon_jax.detect.detection import Detection
@@ -116,3 +118,40 @@ def free_space_for_prior(
         config.scene,
     )
     return layout._replace(free_space=grid)
+
+
+def verify_appearance(
+    detections: Sequence[Detection], predictions: Sequence, verifier
+) -> list[float | None]:
+    """p(vehicle) of each detection from its cluster's geometry and the CNN's heatmap peaks on
+    its crop (``[detect] appearance_verifier``; :mod:`vehrecon_jax.cnn.appearance`).
+
+    The verifier (a :class:`~vehrecon_jax.detect.verifier.ClusterVerifier`) reads its features by
+    name from the stereo detector's :data:`~vehrecon_jax.detect.stereo_detector.CLUSTER_FEATURES`
+    followed by :data:`~vehrecon_jax.cnn.appearance.APPEARANCE_FEATURES`. A detection without
+    cluster features (labels, a detections file) or without a prediction gets None: it is not
+    judged. The caller drops those below ``verifier.threshold``."""
+    from vehrecon_jax.cnn.appearance import APPEARANCE_FEATURES, prediction_appearance
+    from vehrecon_jax.detect.stereo_detector import CLUSTER_FEATURES
+    from vehrecon_jax.detect.verifier import feature_columns
+
+    if len(detections) != len(predictions):
+        raise ValueError("need one CNN prediction per detection")
+    names = CLUSTER_FEATURES + APPEARANCE_FEATURES
+    columns = feature_columns(verifier, names)
+    out: list[float | None] = []
+    for detection, prediction in zip(detections, predictions, strict=True):
+        if not detection.features or prediction is None:
+            out.append(None)
+            continue
+        if len(detection.features) != len(CLUSTER_FEATURES):
+            raise InputError(
+                detection.source or "detection",
+                f"{len(detection.features)} cluster features, the detector records "
+                f"{len(CLUSTER_FEATURES)}",
+            )
+        row = np.concatenate(
+            [np.asarray(detection.features, np.float64), prediction_appearance(prediction)]
+        )
+        out.append(float(verifier.probability(row[columns][None])[0]))
+    return out

@@ -96,6 +96,7 @@ def write_frame_outputs(
     import trimesh
 
     from vehrecon_jax.data.atomic import atomic_write_bytes
+    from vehrecon_jax.pipeline.frame import REJECTED_BY_VERIFIER
 
     label_path, json_path = frame_outputs(out, frame.id)
     atomic_write_text(label_path, "".join(format_label(e.label) + "\n" for e in result.estimates))
@@ -114,6 +115,8 @@ def write_frame_outputs(
                 "reason": r,
                 "box": list(result.detections[i].box),
                 "score": result.detections[i].score,
+                # dropped by [detect] appearance_verifier: the detector's output without it
+                "rejected": r.startswith(REJECTED_BY_VERIFIER),
             }
             for i, r in result.skipped
         ],
