@@ -57,14 +57,9 @@ def main(argv=None) -> int:
         detections = stages.detect(layout, rig, config.detect, labels, image_shape=left.shape[:2])
         detect_s.append(time.perf_counter() - started)
         if appearance is not None:
-            # the frame's own path: points, the CNN on each detection's crops, the verifier
+            # the frame's own path: points, a one-crop CNN pass, the verifier
             started = time.perf_counter()
-            kept, points, skipped = appearance.vehicle_points(layout, detections, left.shape[:2])
-            predictions = appearance.predict_cnn(left, right, rig, layout, points, screening=True)
-            detections, kept, _, _ = appearance.verify_appearance(
-                detections, kept, points, predictions, skipped
-            )
-            detections = [detections[i] for i in kept]
+            detections = appearance.detector_output(left, right, rig, layout, detections)
             appearance_s.append(time.perf_counter() - started)
         records.append(
             DetectorFrame(
@@ -81,7 +76,7 @@ def main(argv=None) -> int:
             "scene_layout_median": statistics.median(layout_s) if layout_s else None,
             "detection_median": statistics.median(detect_s) if detect_s else None,
             "detection_max": max(detect_s) if detect_s else None,
-            # the CNN on the detections' crops and the appearance verifier (its points first)
+            # a one-crop CNN pass on the detections and the appearance verifier (points first)
             "appearance_median": statistics.median(appearance_s) if appearance_s else None,
             "appearance_max": max(appearance_s) if appearance_s else None,
         },

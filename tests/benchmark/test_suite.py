@@ -144,12 +144,24 @@ def test_frame_stages_time_layout_and_both_detectors(results):
     for stage in (frame["scene_layout_s"], *frame["detection_s"].values()):
         assert _positive_finite(stage["median"]) and stage["max"] >= stage["median"]
         assert len(stage["per_frame"]) == 1
-    assert set(frame["detection_s"]) == {"stereo", "stereo_verified"}
-    # the rendered frame holds 2-4 vehicles: both detectors find some (the verified one runs
-    # other rules, so it may find more or fewer)
-    assert frame["detections"]["stereo"] > 0 and frame["detections"]["stereo_verified"] > 0
+    assert set(frame["detection_s"]) == {"stereo", "stereo_verified", "stereo_appearance"}
+    # the rendered frame holds 2-4 vehicles: every detector finds some (the verified ones run
+    # other rules, so they may find more or fewer)
+    assert all(frame["detections"][name] > 0 for name in frame["detection_s"])
     target = results["targets"]["detection_seconds_per_frame"]
     assert target["measured"] == frame["detection_s"]["stereo_verified"]["max"]
+    target = results["targets"]["appearance_detection_seconds_per_frame"]
+    assert target["measured"] == frame["detection_s"]["stereo_appearance"]["max"]
+
+
+def test_appearance_detect_config_is_its_config_file():
+    from pathlib import Path
+
+    from vehrecon_jax.benchmark.frame_stages import appearance_detect_config
+    from vehrecon_jax.config import load_config
+
+    path = Path(__file__).resolve().parents[2] / "experiments/configs/detector/appearance.toml"
+    assert appearance_detect_config() == load_config(path).detect
 
 
 def test_verified_detect_config_is_the_shipped_rules():

@@ -180,12 +180,7 @@ def test_real_frames_appearance_verifier(kitti_data):
         rig = read_calib(root / f"calib/{frame}.txt").rig
         layout = reconstructor.layout(left, right, rig)
         detections = reconstructor.detect(layout, rig)
-        kept, points, skipped = reconstructor.vehicle_points(layout, detections, left.shape[:2])
-        predictions = reconstructor.predict_cnn(left, right, rig, layout, points, screening=True)
-        detections, kept, _, _ = reconstructor.verify_appearance(
-            detections, kept, points, predictions, skipped
-        )
-        return [detections[i] for i in kept]
+        return reconstructor.detector_output(left, right, rig, layout, detections)
 
     from vehrecon_jax.data.kitti import read_labels
 

@@ -252,6 +252,15 @@ def test_appearance_verifier_drops_what_the_cnn_does_not_see_as_a_vehicle(
     for index in kept[1::2]:
         assert reasons[index].startswith("appearance verifier: p(vehicle) 0.000 < 0.500")
 
+    # the detector stage's output, as detector_eval and the benchmark read it
+    output = reconstructor.detector_output(left, right, rig, layout, detections)
+    rejected = set(kept[1::2])
+    assert [d.box for d in output] == [d.box for i, d in enumerate(detections) if i not in rejected]
+    plain_output = Reconstructor(plain, model=model, cnn=PeakCNN([0.9, 0.1])).detector_output(
+        left, right, rig, layout, detections
+    )
+    assert plain_output == list(detections)
+
     for config, expected in ((verified, len(kept[0::2])), (plain, len(kept))):
         with pytest.raises(Stop):
             Reconstructor(config, model=model, cnn=PeakCNN([0.9, 0.1])).reconstruct_frame(

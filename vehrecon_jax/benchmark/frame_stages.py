@@ -1,5 +1,5 @@
 """The front of a frame's pipeline timed by stage (issues 17 and 21): stereo and scene layout,
-then the stereo detector with and without its learned verifier.
+then the stereo detector with and without its learned verifiers.
 
 Frames are rendered by the embedded default (:func:`vehrecon_jax.demo.make_demo_dataset`,
 template vehicles; nothing read from ``../shared``) into a temporary folder, so the figures are
@@ -14,9 +14,11 @@ for the shape model and CNN).
 
 Keys (under ``frame``): ``frames``, ``repeats``, ``image_shape``, ``scene_layout_s``
 (disparity, points, ground, free space: :func:`vehrecon_jax.pipeline.stages.frame_layout`),
-``detection_s.stereo`` (the default detector) and ``detection_s.stereo_verified`` (the rules the
-shipped verifier was learned with, and the verifier), each ``{"median", "max",
-"per_frame"}``, and ``detections`` (counts per detector over the frames).
+``detection_s.stereo`` (the default detector), ``detection_s.stereo_verified`` (the rules the
+shipped verifier was learned with, and the verifier) and ``detection_s.stereo_appearance`` (the
+rules the shipped appearance verifier was learned with, the vehicles' points, a one-crop pass of
+the shipped CNN and the verifier: ``experiments/configs/detector/appearance.toml``), each
+``{"median", "max", "per_frame"}``, and ``detections`` (counts per detector over the frames).
 """
 
 from __future__ import annotations
@@ -29,7 +31,12 @@ import time
 from pathlib import Path
 
 from vehrecon_jax.benchmark.timing import time_calls
-from vehrecon_jax.config import SHIPPED_VERIFIER, Config, DetectConfig
+from vehrecon_jax.config import (
+    SHIPPED_APPEARANCE_VERIFIER,
+    SHIPPED_VERIFIER,
+    Config,
+    DetectConfig,
+)
 
 
 def verified_detect_config() -> DetectConfig:
@@ -39,6 +46,22 @@ def verified_detect_config() -> DetectConfig:
 
     rules = load_verifier(SHIPPED_VERIFIER).provenance.get("detect_rules", {})
     return dataclasses.replace(DetectConfig(**rules), verifier="shipped")
+
+
+def appearance_detect_config() -> DetectConfig:
+    """The ``[detect]`` rules the shipped appearance verifier was learned with (its provenance),
+    with it on: what ``experiments/configs/detector/appearance.toml`` sets."""
+    from vehrecon_jax.detect.verifier import load_verifier
+
+    rules = load_verifier(SHIPPED_APPEARANCE_VERIFIER).provenance.get("detect_rules", {})
+    return dataclasses.replace(DetectConfig(**rules), appearance_verifier="shipped")
+
+
+def _appearance_detection(reconstructor, layout, rig, left, right) -> list:
+    """The detector stage of ``reconstructor`` (its ``[detect]`` with the appearance verifier):
+    clusters, points, a one-crop CNN pass, the verifier."""
+    detections = reconstructor.detect(layout, rig)
+    return reconstructor.detector_output(left, right, rig, layout, detections)
 
 
 def _summary(per_frame: list[float]) -> dict:
@@ -95,9 +118,15 @@ def bench_frame_stages(
 
     if frames < 1 or repeats < 1:
         raise ValueError("need frames >= 1 and repeats >= 1")
+    from vehrecon_jax.pipeline import reconstructor_for
+
     config = Config()
     detectors = {"stereo": config.detect, "stereo_verified": verified_detect_config()}
-    layout_s, detect_s = [], {name: [] for name in detectors}
+    # the appearance verifier reads the CNN: its stage runs through a reconstructor (shape model
+    # and CNN loaded here, not timed; the first call per frame compiles the CNN's batch size and
+    # is not timed either)
+    appearance = reconstructor_for(dataclasses.replace(config, detect=appearance_detect_config()))
+    layout_s, detect_s = [], {name: [] for name in (*detectors, "stereo_appearance")}
     counts = dict.fromkeys(detectors, 0)
     frames_data = []
     with tempfile.TemporaryDirectory(prefix="vehrecon_bench_frames_") as folder:
@@ -119,6 +148,10 @@ def bench_frame_stages(
                 timing = time_calls(call, repeats, warmup=0)
                 detect_s[name].append(timing.seconds)
                 counts[name] += len(timing.output)
+            call = functools.partial(_appearance_detection, appearance, layout, rig, left, right)
+            timing = time_calls(call, repeats, warmup=1)
+            detect_s["stereo_appearance"].append(timing.seconds)
+            counts["stereo_appearance"] = counts.get("stereo_appearance", 0) + len(timing.output)
     results = {
         "frames": frames,
         "repeats": repeats,

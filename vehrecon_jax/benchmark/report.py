@@ -350,6 +350,15 @@ def _frame_stage_lines(results: dict, plots_dir: str | None) -> list[str]:
             detect["stereo_verified"],
         ],
     ]
+    if "stereo_appearance" in detect:  # runs before 2026-12-22 did not time it
+        rows.append(
+            [
+                "stereo detector, appearance verifier (`experiments/configs/detector/"
+                "appearance.toml`: points, one-crop CNN pass, verifier)",
+                detect["stereo_appearance"],
+            ]
+        )
+    appearance = frame["detections"].get("stereo_appearance")
     return [
         "### A frame by stage (issues 17 and 21)",
         "",
@@ -357,7 +366,7 @@ def _frame_stage_lines(results: dict, plots_dir: str | None) -> list[str]:
         f"template vehicles; `vehrecon_jax/benchmark/frame_stages.py`), median of "
         f"{frame['repeats']} calls per frame; detections over the frames: "
         f"{frame['detections']['stereo']} default, {frame['detections']['stereo_verified']} "
-        "verified.",
+        "verified" + (f", {appearance} with the appearance verifier." if appearance else "."),
         "",
         *table_lines(
             ["stage", "median s per frame", "slowest frame s"],

@@ -73,6 +73,13 @@ TARGETS = (
         1.0,
         "max",
     ),
+    (
+        "appearance_detection_seconds_per_frame",
+        "Stereo detector with the appearance verifier (one-crop CNN pass), seconds per frame "
+        "(slowest frame; issue 17)",
+        1.0,
+        "max",
+    ),
 )
 
 
@@ -611,6 +618,10 @@ def _targets(results: dict) -> dict:
         "detection_seconds_per_frame": results.get("frame", {})
         .get("detection_s", {})
         .get("stereo_verified", {})
+        .get("max"),
+        "appearance_detection_seconds_per_frame": results.get("frame", {})
+        .get("detection_s", {})
+        .get("stereo_appearance", {})
         .get("max"),
     }
     out = {}

@@ -281,6 +281,20 @@ class Reconstructor:
             [predictions[j] for j in keep],
         )
 
+    def detector_output(self, left, right, rig: StereoRig, layout: SceneLayout, detections):
+        """The detections of a frame's detector stage as it ends: ``detections`` less those the
+        appearance verifier rejects (it reads a one-crop CNN pass), rescored by it; all of them
+        without the verifier. Detections without stereo points stay (the frame skips them for
+        want of points, and they count as the detector's output, as in ``vehrecon evaluate``)."""
+        detections = list(detections)
+        if self.appearance_verifier is None:
+            return detections
+        kept, points, skipped = self.vehicle_points(layout, detections, left.shape[:2])
+        predictions = self.predict_cnn(left, right, rig, layout, points, screening=True)
+        rescored, _, _, _ = self.verify_appearance(detections, kept, points, predictions, skipped)
+        rejected = {i for i, reason in skipped if reason.startswith(REJECTED_BY_VERIFIER)}
+        return [d for i, d in enumerate(rescored) if i not in rejected]
+
     # -- the frame ------------------------------------------------------------------------------
 
     def reconstruct_frame(
