@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from vehrecon_jax.cli import main
@@ -41,3 +43,31 @@ def test_detect_sources_on_000046(kitti_data, tmp_path, capsys):
 
     assert main([*base, "--out", str(tmp_path / "x.json"), "--source", "labels"]) == 2
     assert "--labels" in capsys.readouterr().err
+
+
+@pytest.mark.shared
+@pytest.mark.slow
+def test_detect_runs_the_configured_verifiers(kitti_data, tmp_path):
+    """`vehrecon detect --config F` writes what the frame would fit: with verified.toml the
+    cluster verifier's detections (the car and the keep-right sign of 000046, rescored), with
+    appearance.toml the appearance verifier's (the car only)."""
+    configs = Path(__file__).resolve().parents[2] / "experiments" / "configs" / "detector"
+    root = kitti_data / "stereo2015_000046"
+    base = [
+        "detect",
+        "--left",
+        str(root / "image_2/000046_10.png"),
+        "--right",
+        str(root / "image_3/000046_10.png"),
+        "--calib",
+        str(root / "calib/000046_10.txt"),
+    ]
+    reference = read_labels(root / "ref_detection/000046_10.txt")[0].bbox
+    found = {}
+    for name in ("verified", "appearance"):
+        out = tmp_path / f"{name}.json"
+        assert main([*base, "--out", str(out), "--config", str(configs / f"{name}.toml")]) == 0
+        found[name] = read_detections(out, (375, 1242))
+        assert max(box_iou(d.box, reference) for d in found[name]) >= 0.7
+        assert all(d.score < 1.0 for d in found[name])  # probabilities, not the plain 1
+    assert len(found["verified"]) == 2 and len(found["appearance"]) == 1

@@ -97,7 +97,5 @@ def test_no_test_time_file_restores_the_own_box_and_changes_nothing_else():
     config = load_config(CONFIGS / "cnn" / "no_test_time.toml")
     default = Config()
     assert dataclasses.replace(config, cnn=default.cnn) == default
-    assert config.cnn == dataclasses.replace(
-        default.cnn, test_time_boxes=1, test_time_mirror=False
-    )
+    assert config.cnn == dataclasses.replace(default.cnn, test_time_boxes=1, test_time_mirror=False)
     assert (default.cnn.test_time_boxes, default.cnn.test_time_mirror) == (16, True)

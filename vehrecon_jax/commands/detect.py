@@ -3,17 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 from pathlib import Path
 
 from vehrecon_jax.commands import SUMMARIES, output_file
-from vehrecon_jax.config import load_config
+from vehrecon_jax.config import appearance_verifier_path, load_config
 from vehrecon_jax.data.kitti import read_calib, read_labels, read_stereo_pair, write_image
 from vehrecon_jax.detect.detections_file import read_detections, write_detections
 from vehrecon_jax.detect.from_labels import detections_from_labels
 from vehrecon_jax.detect.overlay import detections_overlay
-from vehrecon_jax.detect.stereo_detector import detect_vehicles
 from vehrecon_jax.errors import InputError
+from vehrecon_jax.pipeline import stages
 from vehrecon_jax.stereo.scene_layout import scene_layout
 
 log = logging.getLogger(__name__)
@@ -24,8 +25,9 @@ def register(subparsers) -> None:
         "detect",
         help=SUMMARIES["detect"],
         description="Detect vehicles in the left image and write them in the detections format "
-        "(docs/detections_format.md). Sources: 'stereo' (weight-free: ground removal and "
-        "bird's-eye clustering), 'labels' (KITTI label file given with --labels; masks = box "
+        "(docs/detections_format.md). Sources: 'stereo' (ground removal and bird's-eye "
+        "clustering, then the learned verifiers the config turns on: [detect] verifier, "
+        "appearance_verifier), 'labels' (KITTI label file given with --labels; masks = box "
         "pixels whose stereo point lies in the 3D box), or a detections file to re-read "
         "(validates and re-writes it).",
     )
@@ -60,8 +62,18 @@ def run(args: argparse.Namespace) -> int:
     rig = read_calib(args.calib).rig
     image_shape = left.shape[:2]
     if source == "stereo":
-        layout = scene_layout(left, right, rig, config.stereo, config.scene)
-        detections = detect_vehicles(layout, rig, config.detect)
+        # the frame's own detector stage: the rules, then the verifiers the config turns on
+        # ([detect] verifier on the clusters, appearance_verifier on the CNN's heatmaps)
+        detect = dataclasses.replace(config.detect, source="stereo")
+        config = dataclasses.replace(config, detect=detect)
+        layout = stages.frame_layout(left, right, rig, config)
+        detections = stages.detect(layout, rig, detect)
+        if appearance_verifier_path(detect) is not None:
+            from vehrecon_jax.pipeline.cache import reconstructor_for
+
+            detections = reconstructor_for(config).detector_output(
+                left, right, rig, layout, detections
+            )
     elif source == "labels":
         if args.labels is None:
             raise InputError("--labels", "source 'labels' needs a KITTI label file (--labels FILE)")
