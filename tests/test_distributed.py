@@ -95,3 +95,47 @@ def test_zero_workers_is_bad_input(four_frames, tmp_path, capsys):
     root, config = four_frames
     assert _reconstruct(root, config, tmp_path / "o", "--workers", "0") == 2
     assert "--workers: must be at least 1" in capsys.readouterr().err
+
+
+def test_local_workers_get_their_share_of_the_cores(monkeypatch):
+    """A local cluster that leaves one core per worker turns XLA's multi-threaded Eigen off in
+    each worker (XLA's default, a thread per core in every process, oversubscribes them); the
+    user's other XLA flags are kept, and their own choice of the flag wins."""
+    from vehrecon_jax.distributed import SINGLE_THREAD_FLAG, worker_cores, worker_environment
+
+    assert [worker_cores(n, 2) for n in (1, 2, 3)] == [2, 1, 1]
+    assert worker_cores(2, 8) == 4
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_prefer_vector_width=512")
+    assert worker_environment(1, 2) == {"XLA_FLAGS": "--xla_cpu_prefer_vector_width=512"}
+    assert worker_environment(2, 8) == {"XLA_FLAGS": "--xla_cpu_prefer_vector_width=512"}
+    assert worker_environment(2, 2) == {
+        "XLA_FLAGS": f"--xla_cpu_prefer_vector_width=512 {SINGLE_THREAD_FLAG}"
+    }
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=true")
+    assert worker_environment(2, 2) == {"XLA_FLAGS": "--xla_cpu_multi_thread_eigen=true"}
+    monkeypatch.delenv("XLA_FLAGS")
+    assert worker_environment(2, 2) == {"XLA_FLAGS": SINGLE_THREAD_FLAG}
+
+
+def test_the_workers_run_with_that_environment(monkeypatch):
+    """dask_client hands worker_environment to the local cluster's worker processes."""
+    pytest.importorskip("dask.distributed")
+    import dask.distributed
+
+    from vehrecon_jax import distributed
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake_cluster(**kwargs):
+        seen.update(kwargs)
+        raise Stop
+
+    monkeypatch.setattr(dask.distributed, "LocalCluster", fake_cluster)
+    monkeypatch.setenv("XLA_FLAGS", "")
+    with pytest.raises(Stop), distributed.dask_client(workers=2):
+        pass
+    assert seen["env"] == distributed.worker_environment(2)
+    assert seen["n_workers"] == 2 and seen["threads_per_worker"] == 1

@@ -16,14 +16,18 @@ Where the files are
     a shared file system (``--scheduler ADDRESS``, workers started with ``dask worker ADDRESS``
     in an environment where ``vehrecon_jax`` is installed). Only small summaries travel back.
 
-Workers are processes with one thread each: JAX already uses the cores of a process for one
-frame, and one frame per process keeps the memory of a worker to one frame's.
+Workers are processes with one Dask thread each (one frame per process keeps the memory of a
+worker to one frame's); when a local cluster leaves one core per worker, each runs XLA with its
+multi-threaded Eigen off (:func:`worker_environment`): XLA's default, a thread per core in every
+process, oversubscribes the cores when several workers share a machine. Workers started by hand
+for ``--scheduler`` run with the environment they are started in (docs/distributed.md).
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
+import os
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -32,6 +36,34 @@ from vehrecon_jax.errors import InputError
 from vehrecon_jax.runs.frames import reconstruct_frame_task
 
 log = logging.getLogger(__name__)
+
+
+#: The XLA flag that turns its multi-threaded Eigen off; a user's own XLA_FLAGS naming it win.
+SINGLE_THREAD_FLAG = "--xla_cpu_multi_thread_eigen=false"
+
+
+def worker_cores(workers: int, cpus: int | None = None) -> int:
+    """The cores each of ``workers`` local worker processes has to itself (at least one)."""
+    cpus = cpus if cpus is not None else len(os.sched_getaffinity(0))
+    return max(1, cpus // max(1, workers))
+
+
+def worker_environment(workers: int, cpus: int | None = None) -> dict[str, str]:
+    """The environment of each local worker process: ``XLA_FLAGS`` as here, plus
+    :data:`SINGLE_THREAD_FLAG` when the workers leave a core or less to each
+    (:func:`worker_cores`): XLA's default, a thread per core in every process, would
+    oversubscribe them. (XLA has no flag for another thread count; with more cores per worker
+    its default stays.)
+
+    Measured on the project's 2-core machine (docs/distributed.md, 20 frames of the demo
+    family): 2 workers with the flag 294.8 s, 1 worker 312.2 s, 2 workers without it 349.5 s,
+    the serial run 297.9 s; the three distributed runs wrote the same labels byte for byte."""
+    flags = os.environ.get("XLA_FLAGS", "").split()
+    if worker_cores(workers, cpus) == 1 and not any(
+        f.startswith("--xla_cpu_multi_thread_eigen") for f in flags
+    ):
+        flags.append(SINGLE_THREAD_FLAG)
+    return {"XLA_FLAGS": " ".join(flags)}
 
 
 @contextlib.contextmanager
@@ -55,11 +87,14 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
         return
     if workers is None or workers < 1:
         raise ValueError(f"a local cluster needs at least one worker, got {workers!r}")
+    env = worker_environment(workers)
+    log.info("local Dask cluster: %d workers, each with XLA_FLAGS=%s", workers, env["XLA_FLAGS"])
     with (
         LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
             processes=True,
+            env=env,
             # The scheduler's HTTP server binds 8787 even without a dashboard and only warns
             # when another cluster holds it (an error where warnings are errors, as in the
             # tests): a free port chosen by the system avoids the clash.

@@ -322,3 +322,23 @@ def test_the_verifier_screens_with_one_crop_and_its_heatmaps_are_the_full_predic
     assert not np.allclose(screened[0].viewpoint_probs, full[0].viewpoint_probs, atol=1e-6)
     # without the verifier there is no screening pass
     assert Reconstructor(load_config(), model=model, cnn=cnn)._screening_cnn is None
+
+
+def test_appearance_verifier_of_another_cnn_is_named_in_a_warning(tmp_path, caplog):
+    """A verifier learned on another network's heatmaps (or another heatmap size) still runs,
+    with a warning naming what differs: its probabilities were calibrated on other peaks."""
+    import logging
+
+    from vehrecon_jax.detect.verifier import ClusterVerifier
+
+    path = tmp_path / "v.json"
+    provenance = {"cnn": {"weights_name": "another_cnn", "heatmap_size": 56}}
+    ClusterVerifier(
+        ("keypoint_top8_peak",), np.zeros(1), np.ones(1), np.zeros(2), 0.0, 0.5, provenance
+    ).save(path)
+    config = load_config(overrides={"detect": {"appearance_verifier": str(path)}})
+    with caplog.at_level(logging.WARNING, logger="vehrecon_jax.pipeline.frame"):
+        Reconstructor(config, model=load_shape_model(), cnn=PeakCNN([0.9]))
+    (record,) = [r for r in caplog.records if "another CNN setting" in r.getMessage()]
+    assert "weights_name: another_cnn -> cnn_narrow_scene_templates" in record.getMessage()
+    assert "heatmap_size" not in record.getMessage()  # the same size is not named
