@@ -29,14 +29,15 @@ import numpy as np
 from tqdm import tqdm
 
 from vehrecon_jax.cnn.appearance import APPEARANCE_FEATURES, prediction_appearance
+from vehrecon_jax.cnn.test_time import TestTimeAugmentation
 from vehrecon_jax.config import load_config
 from vehrecon_jax.data.kitti import KittiDataset
 from vehrecon_jax.detect.stereo_detector import CLUSTER_FEATURES, detect_vehicles
 from vehrecon_jax.detect.verifier import choose_threshold, fit_verifier
 from vehrecon_jax.eval.detector import VEHICLE_TYPES
 from vehrecon_jax.eval.matching import match_by_iou
-from vehrecon_jax.pipeline import stages
 from vehrecon_jax.pipeline.cache import load_cnn
+from vehrecon_jax.pipeline.frame import Reconstructor
 from vehrecon_jax.runs.term_weights import check_split, scene_models
 from vehrecon_jax.stereo.scene_layout import scene_layout
 
@@ -44,8 +45,9 @@ from vehrecon_jax.stereo.scene_layout import scene_layout
 def labelled_detections(root: Path, config, frames: int | None, columns, cnn=None):
     """(frame id per row, features (N, F) of ``columns`` of the candidates' features, is_vehicle
     (N,)) of the detector on ``root``. The features are CLUSTER_FEATURES, followed by the CNN's
-    APPEARANCE_FEATURES when ``cnn`` is given: then only the candidates with stereo points (those
-    the frame runs the CNN on; the others are skipped there before any verifier) are rows."""
+    APPEARANCE_FEATURES when ``cnn`` (a Reconstructor with a CNN) is given: then only the
+    candidates with stereo points (those the frame runs the CNN on; the others are skipped there
+    before any verifier) are rows."""
     dataset = KittiDataset(root)
     ids, rows, vehicle = [], [], []
     for frame in tqdm([f for f in dataset.frames() if f.has_labels][:frames], unit="frame"):
@@ -59,22 +61,9 @@ def labelled_detections(root: Path, config, frames: int | None, columns, cnn=Non
         matched = {d for d, _, _ in match_by_iou(boxes, gt, 0.5)}
         features = {i: list(d.features) for i, d in enumerate(detections)}
         if cnn is not None:
-            kept, points, _ = stages.vehicle_points(
-                layout, detections, left.shape[:2], config.scene
-            )
-            predictions = (
-                cnn.predict(
-                    left,
-                    right,
-                    np.stack([o.left_box for o in points]),
-                    np.stack([o.right_box for o in points]),
-                    heatmap_size=config.energy.heatmap_size,
-                    disparity=layout.disparity,
-                    focal_baseline=rig.fx * rig.baseline,
-                )
-                if kept
-                else []
-            )
+            # the frame's own path: the points, then the CNN on the own boxes
+            kept, points, _ = cnn.vehicle_points(layout, detections, left.shape[:2])
+            predictions = cnn.predict_cnn(left, right, rig, layout, points)
             features = {
                 i: features[i] + list(prediction_appearance(p))
                 for i, p in zip(kept, predictions, strict=True)
@@ -135,9 +124,16 @@ def main(argv=None) -> int:
     config = load_config(args.config)
     cnn = None
     if args.appearance:
-        cnn = load_cnn(config)
-        if cnn is None:
+        if not config.cnn.enabled:
             parser.error("--appearance reads the CNN's heatmaps, but the config turns it off")
+        # without the verifier being learned (its asset may not exist yet), and with the own
+        # box only: the heatmaps, all the verifier reads, are those of the own box anyway
+        cnn = Reconstructor(
+            dataclasses.replace(
+                config, detect=dataclasses.replace(config.detect, appearance_verifier="")
+            ),
+            cnn=load_cnn(config).with_test_time(TestTimeAugmentation()),
+        )
     ids, features, vehicle = labelled_detections(args.root, config, args.frames, columns, cnn)
     frame_ids = sorted(set(ids))
     n_val = max(1, int(round(args.val_fraction * len(frame_ids))))

@@ -10,10 +10,8 @@ from vehrecon_jax.detect.detection import box_iou
 from vehrecon_jax.detect.detections_file import read_detections
 
 
-@pytest.mark.shared
-def test_detect_sources_on_000046(kitti_data, tmp_path, capsys):
-    root = kitti_data / "stereo2015_000046"
-    base = [
+def _detect_000046(root) -> list[str]:
+    return [
         "detect",
         "--left",
         str(root / "image_2/000046_10.png"),
@@ -22,6 +20,12 @@ def test_detect_sources_on_000046(kitti_data, tmp_path, capsys):
         "--calib",
         str(root / "calib/000046_10.txt"),
     ]
+
+
+@pytest.mark.shared
+def test_detect_sources_on_000046(kitti_data, tmp_path, capsys):
+    root = kitti_data / "stereo2015_000046"
+    base = _detect_000046(root)
     reference = read_labels(root / "ref_detection/000046_10.txt")[0].bbox
     stereo = tmp_path / "stereo.json"
     assert main([*base, "--out", str(stereo), "--overlay", str(tmp_path / "o.png")]) == 0
@@ -53,15 +57,7 @@ def test_detect_runs_the_configured_verifiers(kitti_data, tmp_path):
     appearance.toml the appearance verifier's (the car only)."""
     configs = Path(__file__).resolve().parents[2] / "experiments" / "configs" / "detector"
     root = kitti_data / "stereo2015_000046"
-    base = [
-        "detect",
-        "--left",
-        str(root / "image_2/000046_10.png"),
-        "--right",
-        str(root / "image_3/000046_10.png"),
-        "--calib",
-        str(root / "calib/000046_10.txt"),
-    ]
+    base = _detect_000046(root)
     reference = read_labels(root / "ref_detection/000046_10.txt")[0].bbox
     found = {}
     for name in ("verified", "appearance"):
