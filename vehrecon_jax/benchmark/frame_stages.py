@@ -39,22 +39,25 @@ from vehrecon_jax.config import (
 )
 
 
-def verified_detect_config() -> DetectConfig:
-    """The ``[detect]`` rules the shipped verifier was learned with (its provenance), with it on:
-    what ``experiments/configs/detector/verified.toml`` sets."""
+def _shipped_rules(path, **switch) -> DetectConfig:
+    """The ``[detect]`` rules the verifier at ``path`` was learned with (its provenance), with
+    ``switch`` (the key that turns it on) set."""
     from vehrecon_jax.detect.verifier import load_verifier
 
-    rules = load_verifier(SHIPPED_VERIFIER).provenance.get("detect_rules", {})
-    return dataclasses.replace(DetectConfig(**rules), verifier="shipped")
+    rules = load_verifier(path).provenance.get("detect_rules", {})
+    return dataclasses.replace(DetectConfig(**rules), **switch)
+
+
+def verified_detect_config() -> DetectConfig:
+    """The rules the shipped verifier was learned with, with it on: what
+    ``experiments/configs/detector/verified.toml`` sets."""
+    return _shipped_rules(SHIPPED_VERIFIER, verifier="shipped")
 
 
 def appearance_detect_config() -> DetectConfig:
-    """The ``[detect]`` rules the shipped appearance verifier was learned with (its provenance),
-    with it on: what ``experiments/configs/detector/appearance.toml`` sets."""
-    from vehrecon_jax.detect.verifier import load_verifier
-
-    rules = load_verifier(SHIPPED_APPEARANCE_VERIFIER).provenance.get("detect_rules", {})
-    return dataclasses.replace(DetectConfig(**rules), appearance_verifier="shipped")
+    """The rules the shipped appearance verifier was learned with, with it on: what
+    ``experiments/configs/detector/appearance.toml`` sets."""
+    return _shipped_rules(SHIPPED_APPEARANCE_VERIFIER, appearance_verifier="shipped")
 
 
 def _appearance_detection(reconstructor, layout, rig, left, right) -> list:
@@ -114,20 +117,18 @@ def bench_frame_stages(
     with ``reconstruct`` (a config) also the whole frame, cold and warm, under ``reconstruct``."""
     from vehrecon_jax.data.kitti import KittiDataset
     from vehrecon_jax.demo import make_demo_dataset
-    from vehrecon_jax.pipeline import stages
+    from vehrecon_jax.pipeline import reconstructor_for, stages
 
     if frames < 1 or repeats < 1:
         raise ValueError("need frames >= 1 and repeats >= 1")
-    from vehrecon_jax.pipeline import reconstructor_for
-
     config = Config()
     detectors = {"stereo": config.detect, "stereo_verified": verified_detect_config()}
     # the appearance verifier reads the CNN: its stage runs through a reconstructor (shape model
     # and CNN loaded here, not timed; the first call per frame compiles the CNN's batch size and
     # is not timed either)
     appearance = reconstructor_for(dataclasses.replace(config, detect=appearance_detect_config()))
-    layout_s, detect_s = [], {name: [] for name in (*detectors, "stereo_appearance")}
-    counts = dict.fromkeys(detectors, 0)
+    names = (*detectors, "stereo_appearance")
+    layout_s, detect_s, counts = [], {name: [] for name in names}, dict.fromkeys(names, 0)
     frames_data = []
     with tempfile.TemporaryDirectory(prefix="vehrecon_bench_frames_") as folder:
         make_demo_dataset(Path(folder), frames=frames, seed=seed)
@@ -151,7 +152,7 @@ def bench_frame_stages(
             call = functools.partial(_appearance_detection, appearance, layout, rig, left, right)
             timing = time_calls(call, repeats, warmup=1)
             detect_s["stereo_appearance"].append(timing.seconds)
-            counts["stereo_appearance"] = counts.get("stereo_appearance", 0) + len(timing.output)
+            counts["stereo_appearance"] += len(timing.output)
     results = {
         "frames": frames,
         "repeats": repeats,

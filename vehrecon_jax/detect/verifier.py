@@ -217,6 +217,17 @@ def feature_columns(verifier: ClusterVerifier, names: Sequence[str]) -> np.ndarr
     return np.array([list(names).index(n) for n in verifier.feature_names], dtype=np.int64)
 
 
+def cluster_features(detection: Detection, names: Sequence[str]) -> np.ndarray:
+    """The detection's cluster features (float64), one per name of ``names`` (the detector's);
+    an :class:`InputError` names the detection when their counts differ."""
+    if len(detection.features) != len(names):
+        raise InputError(
+            detection.source or "detection",
+            f"{len(detection.features)} cluster features, the detector records {len(names)}",
+        )
+    return np.asarray(detection.features, dtype=np.float64)
+
+
 def verify(
     detections: Sequence[Detection],
     verifier: ClusterVerifier,
@@ -236,12 +247,7 @@ def verify(
         if not detection.features:
             kept.append(detection)
             continue
-        if len(detection.features) != len(names):
-            raise InputError(
-                detection.source or "detection",
-                f"{len(detection.features)} cluster features, the detector records {len(names)}",
-            )
-        row = np.asarray(detection.features, dtype=np.float64)[columns]
+        row = cluster_features(detection, names)[columns]
         probability = float(verifier.probability(row[None])[0])
         if probability >= verifier.threshold:
             kept.append(dataclasses.replace(detection, score=probability))

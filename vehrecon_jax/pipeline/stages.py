@@ -133,7 +133,7 @@ def verify_appearance(
     judged. The caller drops those below ``verifier.threshold``."""
     from vehrecon_jax.cnn.appearance import APPEARANCE_FEATURES, prediction_appearance
     from vehrecon_jax.detect.stereo_detector import CLUSTER_FEATURES
-    from vehrecon_jax.detect.verifier import feature_columns
+    from vehrecon_jax.detect.verifier import cluster_features, feature_columns
 
     if len(detections) != len(predictions):
         raise ValueError("need one CNN prediction per detection")
@@ -144,14 +144,8 @@ def verify_appearance(
         if not detection.features or prediction is None:
             out.append(None)
             continue
-        if len(detection.features) != len(CLUSTER_FEATURES):
-            raise InputError(
-                detection.source or "detection",
-                f"{len(detection.features)} cluster features, the detector records "
-                f"{len(CLUSTER_FEATURES)}",
-            )
         row = np.concatenate(
-            [np.asarray(detection.features, np.float64), prediction_appearance(prediction)]
+            [cluster_features(detection, CLUSTER_FEATURES), prediction_appearance(prediction)]
         )
         out.append(float(verifier.probability(row[columns][None])[0]))
     return out
