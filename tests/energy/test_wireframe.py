@@ -191,3 +191,61 @@ def test_a_self_occluded_side_draws_nothing(heading, seen, hidden):
         maps = jnp.zeros((2, 4) + drawn.shape[-2:]).at[:, side].set(1.0)
         value = float(energy(state, dataclasses.replace(obs, wireframe_heatmaps=maps), MODEL, CFG))
         assert (value == 0.0) if expect_zero else (value < -0.05)
+
+
+def _template_scene(seed):
+    from vehrecon_jax.shape import load_shape_model
+
+    model = load_shape_model()
+    obs, state = make_scene(model, seed=seed, heatmap_size=16)
+    return model, obs, state
+
+
+def test_the_edge_budget_is_the_tables_most_visible_edges_and_all_edges_when_traced():
+    import jax
+
+    from vehrecon_jax.energy.wireframe import edge_budget
+
+    model, _, _ = _template_scene(0)
+    table = np.asarray(model.visibility_edges)
+    assert edge_budget(model) == table.sum(axis=-1).max() < model.edges.shape[0]
+    seen = jax.jit(lambda m: jnp.zeros(edge_budget(m)))(model).shape[0]
+    assert seen == model.edges.shape[0]
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 12))
+def test_visible_first_gathers_every_edge_of_a_side_in_order(seed, n_active):
+    from vehrecon_jax.energy.wireframe import visible_first
+
+    rng = np.random.default_rng(seed)
+    in_side = np.zeros((20, 4), bool)
+    active = np.sort(rng.choice(20, n_active, replace=False))
+    in_side[active, rng.integers(0, 4, n_active)] = True
+    order = np.asarray(visible_first(jnp.asarray(in_side), 12))
+    assert order.shape == (12,)
+    np.testing.assert_array_equal(order[:n_active], active)
+    assert not in_side[order[n_active:]].any()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_the_scan_over_visible_edges_equals_the_scan_over_all_edges(seed, monkeypatch):
+    """The sampler closes over its model, so the term scans only the table's budget of edges;
+    the value must be bit for bit the one of the scan over every edge, the gradient equal."""
+    import jax
+
+    from vehrecon_jax.energy import wireframe
+
+    model, obs, state = _template_scene(seed)
+
+    def value_and_grad():
+        bound = jax.jit(jax.value_and_grad(lambda s, o: wireframe_bhattacharyya(s, o, model, CFG)))
+        return bound(perturb(state, seed, 0.3), obs)
+
+    compact_value, compact_grad = value_and_grad()
+    monkeypatch.setattr(wireframe, "edge_budget", lambda m: int(m.edges.shape[0]))
+    full_value, full_grad = value_and_grad()
+    assert float(full_value) < 0.0
+    assert float(compact_value) == float(full_value)
+    for a, b in zip(jax.tree_util.tree_leaves(compact_grad), jax.tree_util.tree_leaves(full_grad)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)

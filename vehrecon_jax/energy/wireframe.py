@@ -19,12 +19,16 @@ visible edges, or a heatmap of zeros, gives BC = 0 and contributes ``log 1 = 0``
 to ``1 - 1e-6``.
 
 Edges are visible when the look-up table says so and both ends are in front of the camera.
+Only visible edges can be nearest, so the scan runs over the visible ones only, gathered to the
+front of a list as long as the most edges the look-up table shows from any viewpoint
+(:func:`edge_budget`: 65 of the template model's 104; the same minima, bit for bit).
 """
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from vehrecon_jax.energy.heatmap import heatmap_pixel_centres
 from vehrecon_jax.energy.observation import Observation
@@ -136,6 +140,28 @@ def blurred_wireframe_sqrt(pixels, edge_uv, blur_px, edge_in_side):
     return jnp.where(finite, jnp.exp(-0.5 * jnp.where(finite, measure, 0.0)), 0.0)
 
 
+def edge_budget(model: ShapeModel) -> int:
+    """The most wireframe edges visible from any viewpoint of the model's look-up table.
+
+    A Python int read from the (concrete) table at trace time, so it can size the scan; when
+    the model is traced (passed through a jit boundary instead of closed over), all edges.
+    """
+    try:
+        table = np.asarray(model.visibility_edges)
+    except jax.errors.TracerArrayConversionError:
+        return int(model.edges.shape[0])
+    return max(int(table.sum(axis=-1).max(initial=0)), 1)
+
+
+def visible_first(edge_in_side, budget: int):
+    """Indices (budget,) of the edges in some side, in their order, padded with other edges.
+
+    Every edge outside the first ``budget`` is in no side (the budget is the table's maximum),
+    so the minima over the gathered edges equal those over all edges.
+    """
+    return jnp.argsort(~jnp.any(edge_in_side, axis=1), stable=True)[:budget]
+
+
 def _sqrt_wireframe_images(state: VehicleState, obs: Observation, model: ShapeModel, cfg):
     """``sqrt(I_i^w)`` (2, 4, h*w) at the heatmap pixel centres of both images."""
     keypoints_v = synthesize(model, state.shape)
@@ -144,9 +170,13 @@ def _sqrt_wireframe_images(state: VehicleState, obs: Observation, model: ShapeMo
     in_front = jnp.all(ends_c[..., 2] > MIN_DEPTH_M, axis=-1)
     visible = visible_edges(state, obs, model) & in_front
     edge_in_side = visible[:, None] & model.edge_sides  # (E, 4)
+    budget = edge_budget(model)
+    if budget < edge_in_side.shape[0]:
+        order = visible_first(edge_in_side, budget)
+        ends_c, edge_in_side = ends_c[order], edge_in_side[order]
     mid_depth = jnp.maximum(jnp.mean(ends_c[..., 2], axis=-1), MIN_DEPTH_M)
     blur_px = obs.rig.fx * cfg.sigma_model_m / mid_depth
-    edge_uv = jnp.stack([project(obs.rig, ends_c), project_right(obs.rig, ends_c)])  # (2,E,2,2)
+    edge_uv = jnp.stack([project(obs.rig, ends_c), project_right(obs.rig, ends_c)])  # (2,B,2,2)
     heatmap_shape = obs.wireframe_heatmaps.shape[-2:]
 
     def image(box, uv):
