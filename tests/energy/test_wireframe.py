@@ -247,5 +247,8 @@ def test_the_scan_over_visible_edges_equals_the_scan_over_all_edges(seed, monkey
     full_value, full_grad = value_and_grad()
     assert float(full_value) < 0.0
     assert float(compact_value) == float(full_value)
-    for a, b in zip(jax.tree_util.tree_leaves(compact_grad), jax.tree_util.tree_leaves(full_grad)):
+    leaves = zip(
+        jax.tree_util.tree_leaves(compact_grad), jax.tree_util.tree_leaves(full_grad), strict=True
+    )
+    for a, b in leaves:
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)

@@ -16,6 +16,7 @@ from vehrecon_jax.inference.batching import (
     bucket_size,
     infer_vehicles,
     stack_padded,
+    vehicle_chunks,
     vehicle_keys,
 )
 from vehrecon_jax.inference.estimate import infer_vehicle
@@ -200,5 +201,40 @@ def test_grouped_vehicles_equal_one_vmap():
     grouped = infer_vehicles(jax.random.key(4), inits, obs, cloud, grouped_config, AXES)
     for a, b in zip(
         jax.tree_util.tree_leaves(together), jax.tree_util.tree_leaves(grouped), strict=True
+    ):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=2e-5, atol=2e-5)
+
+
+@pytest.mark.parametrize(
+    ("n", "buckets", "batch_size", "plan"),
+    [
+        (5, (1, 2, 4, 8), 4, [(0, 4, 4), (4, 1, 1)]),
+        (7, (1, 2, 4, 8), 4, [(0, 4, 4), (4, 2, 2), (6, 1, 1)]),
+        (12, (1, 2, 4, 8), 4, [(0, 8, 8), (8, 4, 4)]),
+        (20, (1, 2, 4, 8), 4, [(0, 8, 8), (8, 8, 8), (16, 4, 4)]),
+        (3, (2, 4), 4, [(0, 2, 2), (2, 1, 2)]),
+        (1, (2, 4), 4, [(0, 1, 2)]),
+        (5, (1, 2, 4, 8), 0, [(0, 5, 8)]),
+    ],
+)
+def test_vehicle_chunks_take_the_largest_bucket_that_the_vehicles_fill(
+    n, buckets, batch_size, plan
+):
+    assert vehicle_chunks(n, buckets, batch_size) == plan
+    covered = [i for start, count, _ in plan for i in range(start, start + count)]
+    assert covered == list(range(n))
+
+
+def test_five_vehicles_in_calls_of_four_and_one_equal_one_padded_call():
+    """4 + 1 instead of 8 (3 of them padding): the same result for every vehicle."""
+    config = dataclasses.replace(CONFIG, vehicle_buckets=(1, 2, 4, 8))
+    obs = [observation(i, 30 + 7 * i) for i in range(5)]
+    inits = [initial(i) for i in range(5)]
+    chunked = infer_vehicles(jax.random.key(5), inits, obs, cloud, config, AXES)
+    padded_config = dataclasses.replace(config, vehicle_batch_size=0)
+    padded = infer_vehicles(jax.random.key(5), inits, obs, cloud, padded_config, AXES)
+    assert chunked.estimate.translation.shape == (5, 2)
+    for a, b in zip(
+        jax.tree_util.tree_leaves(chunked), jax.tree_util.tree_leaves(padded), strict=True
     ):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=2e-5, atol=2e-5)

@@ -1,4 +1,4 @@
-"""All vehicles of a frame in one compiled call: padding to shape buckets, vmap over vehicles.
+"""All vehicles of a frame in a few compiled calls: padding to shape buckets, vmap over vehicles.
 
 Vehicles differ in the size of some observation arrays (most of all the number of 3D points).
 To run a frame's vehicles as one ``vmap`` of :func:`~vehrecon_jax.inference.estimate.infer_vehicle`
@@ -8,9 +8,12 @@ shapes are rounded up to a few *buckets*:
 - every *variable* axis (named by field in ``variable_axes``, e.g. ``{"points": 0, "point_mask":
   0}``) is zero-padded to the smallest of ``SMCConfig.point_buckets`` that holds the largest
   vehicle of the frame (beyond the largest bucket: the next multiple of it);
-- the number of vehicles is padded to the smallest of ``SMCConfig.vehicle_buckets`` by repeating
-  the first vehicle (a valid observation, so the padding costs time but never produces NaN);
-  padded vehicles are dropped from the results.
+- the vehicles run in calls of bucket sizes (:func:`vehicle_chunks`): the largest of
+  ``SMCConfig.vehicle_buckets`` that the remaining vehicles fill, then the next (5 vehicles run
+  as 4 + 1, not as 8 of which 3 are padding); only a remainder smaller than every bucket is
+  padded, by repeating its first vehicle (a valid observation, so the padding costs time but
+  never produces NaN); padded vehicles are dropped from the results. The points are padded to
+  the frame's bucket in every call, so a vehicle's arrays do not depend on how it was grouped.
 
 Zero padding is neutral only if the observation marks valid entries with a mask that is padded
 too (bool zeros are False); that is the observation's contract, not checked here. Every other
@@ -184,6 +187,24 @@ def _infer_batch(keys, initial_particles, observations, shared, energy_fn, confi
     )
 
 
+def vehicle_chunks(n: int, buckets: Sequence[int], batch_size: int) -> list[tuple[int, int, int]]:
+    """How :func:`infer_vehicles` groups ``n`` vehicles: (first vehicle, vehicles, bucket) per
+    call. Each call takes the largest bucket the remaining vehicles fill; a remainder below the
+    smallest bucket is padded up to it. ``batch_size`` 0 (all at once) is one call padded to
+    the bucket of ``n``."""
+    if batch_size == 0:
+        return [(0, n, bucket_size(n, buckets))]
+    chunks, start = [], 0
+    while start < n:
+        remaining = n - start
+        filled = [int(b) for b in buckets if b <= remaining]
+        bucket = max(filled) if filled else bucket_size(remaining, buckets)
+        count = min(bucket, remaining)
+        chunks.append((start, count, bucket))
+        start += count
+    return chunks
+
+
 def vehicle_keys(key, n: int):
     """Key of vehicle i: ``fold_in(key, i)``, independent of the batch it runs in."""
     return jax.vmap(lambda i: jax.random.fold_in(key, i))(np.arange(n, dtype=np.uint32))
@@ -199,7 +220,7 @@ def infer_vehicles(
     shared=None,
     pad_values: Mapping[str, float] | None = None,
 ) -> InferenceResult:
-    """Runs the inference for every vehicle of a frame as one compiled, vmapped call.
+    """Runs the inference for every vehicle of a frame in vmapped calls of bucket sizes.
 
     Args:
       key: PRNG key of the frame.
@@ -219,9 +240,21 @@ def infer_vehicles(
     batched, n_vehicles = stack_padded(
         observations, variable_axes or {}, config.point_buckets, config.vehicle_buckets, pad_values
     )
-    n_padded = bucket_size(n_vehicles, config.vehicle_buckets)
-    initial = stack_states(initial_particles, n_padded)
-    result = _infer_batch(
-        vehicle_keys(key, n_padded), initial, batched, shared, energy_fn=energy_fn, config=config
-    )
-    return jax.tree_util.tree_map(lambda x: x[:n_vehicles], result)
+    keys = vehicle_keys(key, n_vehicles)
+    results = []
+    for start, count, bucket in vehicle_chunks(
+        n_vehicles, config.vehicle_buckets, config.vehicle_batch_size
+    ):
+        rows = np.concatenate([np.arange(start, start + count), np.full(bucket - count, start)])
+        result = _infer_batch(
+            keys[rows],
+            stack_states([initial_particles[i] for i in rows], bucket),
+            jax.tree_util.tree_map(lambda x, rows=rows: x[rows], batched),
+            shared,
+            energy_fn=energy_fn,
+            config=config,
+        )
+        results.append(jax.tree_util.tree_map(lambda x, count=count: x[:count], result))
+    if len(results) == 1:
+        return results[0]
+    return jax.tree_util.tree_map(lambda *parts: jax.numpy.concatenate(parts), *results)
