@@ -9,6 +9,8 @@ import pytest
 from hypothesis import HealthCheck, settings
 
 REPO = Path(__file__).resolve().parents[1]
+# the commands' persistent compilation cache stays out of the user's ~/.cache during tests
+os.environ.setdefault("VEHRECON_COMPILE_CACHE", "off")
 SHARED = Path(os.environ.get("VEHRECON_SHARED", REPO / ".." / "shared")).resolve()
 SHARED_DATA = SHARED / "data"
 

@@ -16,7 +16,7 @@ import logging
 import re
 import sys
 
-from vehrecon_jax import __version__
+from vehrecon_jax import __version__, compile_cache
 from vehrecon_jax.commands import MODULES, SUMMARIES
 from vehrecon_jax.errors import InputError
 from vehrecon_jax.runs import EXIT_INPUT_ERROR
@@ -78,6 +78,14 @@ def _add_global_flags(parser: argparse.ArgumentParser, after_command: bool) -> N
     parser.add_argument(
         "-v", "--verbose", action="store_true", default=default, help="log debug messages"
     )
+    parser.add_argument(
+        "--compile-cache",
+        metavar="DIR",
+        default=argparse.SUPPRESS if after_command else None,
+        help="XLA's persistent compilation cache folder, or 'off' (default: "
+        "$VEHRECON_COMPILE_CACHE, else $JAX_COMPILATION_CACHE_DIR, else "
+        "~/.cache/vehrecon_jax/xla; vehrecon_jax.compile_cache)",
+    )
 
 
 def build_parser(commands: str | tuple[str, ...] | None = None) -> argparse.ArgumentParser:
@@ -132,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
+        compile_cache.enable(getattr(args, "compile_cache", None))
         return int(args.run(args) or 0)
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -60,6 +60,10 @@ def _check_writable(path: Path | None, what: str, is_dir: bool = False) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from vehrecon_jax import compile_cache
+
+    # the benchmark times compilation: no persistent cache unless --compile-cache names one
+    compile_cache.enable(getattr(args, "compile_cache", None) or "off")
     from vehrecon_jax.benchmark import report
     from vehrecon_jax.benchmark.suite import BenchSettings, as_json_ready, run_benchmark
     from vehrecon_jax.data.atomic import atomic_write_text
