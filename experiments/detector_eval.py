@@ -5,10 +5,10 @@ difficulty, precision, duplicates and 2D AP (R40) at IoU 0.5 and 0.7
     python experiments/detector_eval.py --root ROOT [--frames N] [--config FILE] [--json F]
 
 Each frame runs the scene layout (disparity, points, ground, free space; timed apart) and the
-detector (``[detect] source``, default the stereo detector), nothing else; with ``[detect]
-appearance_verifier`` also the vehicles' points and the CNN on their crops, which that verifier
-reads (timed apart). Choose detector
-settings on the learning scenes; run the held-out benchmark once per setting.
+detector (``[detect] source``, default the stereo detector; its boxes corrected when ``[detect]
+box_correction`` says so), nothing else; with ``[detect] appearance_verifier`` also the
+vehicles' points and the CNN on their crops, which that verifier reads (timed apart). Choose
+detector settings on the learning scenes; run the held-out benchmark once per setting.
 """
 
 from __future__ import annotations
@@ -61,6 +61,8 @@ def main(argv=None) -> int:
             started = time.perf_counter()
             detections = appearance.detector_output(left, right, rig, layout, detections)
             appearance_s.append(time.perf_counter() - started)
+        else:
+            detections = stages.correct_boxes(detections, left.shape[:2], config.detect)
         records.append(
             DetectorFrame(
                 np.array([d.box for d in detections], dtype=np.float64).reshape(-1, 4),

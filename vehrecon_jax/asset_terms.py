@@ -52,6 +52,11 @@ ASSETS = {
         "detector_appearance_verifier.md",
         "learned check of each stereo detection from its geometry and the CNN's heatmaps",
     ),
+    "detector_box_correction.json": AssetTerms(
+        NON_COMMERCIAL,
+        "detector_box_correction.md",
+        "learned correction of the stereo detector's image boxes (opt-in)",
+    ),
     "cnn_narrow_scene_templates": AssetTerms(
         NON_COMMERCIAL,
         "cnn_narrow_scene_templates.md",

@@ -401,6 +401,10 @@ class DetectConfig:
     # verify_appearance): "" (off), "shipped" (vehrecon_jax/assets/detector_appearance_verifier
     # .json) or a path; needs the CNN ([cnn] weights)
     appearance_verifier: str = ""
+    # learned correction of the stereo detector's image boxes (beyond the paper;
+    # detect/box_correction.py): "" (off), "shipped" (vehrecon_jax/assets/detector_box_correction
+    # .json) or a path
+    box_correction: str = ""
 
     def __post_init__(self):
         if not self.source:
@@ -433,6 +437,18 @@ def verifier_path(detect: DetectConfig) -> Path | None:
     if not name or name.lower() == "none":
         return None
     return SHIPPED_VERIFIER if name.lower() == "shipped" else Path(name)
+
+
+SHIPPED_BOX_CORRECTION = Path(__file__).parent / "assets" / "detector_box_correction.json"
+
+
+def box_correction_path(detect: DetectConfig) -> Path | None:
+    """The file of ``[detect] box_correction`` ("shipped": :data:`SHIPPED_BOX_CORRECTION`), or
+    None when it is off."""
+    name = detect.box_correction.strip()
+    if not name or name.lower() == "none":
+        return None
+    return SHIPPED_BOX_CORRECTION if name.lower() == "shipped" else Path(name)
 
 
 def appearance_verifier_path(detect: DetectConfig) -> Path | None:

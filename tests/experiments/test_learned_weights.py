@@ -76,3 +76,17 @@ def test_detector_verifier_learned_on_the_learning_part_only(shared_data, which)
     threshold_scenes = set(verifier.provenance.get("threshold_root_cad_models", []))
     assert threshold_scenes <= learn and not threshold_scenes & held_out
     assert verifier.provenance["vehicle_detections"] >= 100
+
+
+def test_box_correction_learned_on_the_learning_part_only(shared_data):
+    """The shipped box correction's fit and check scenes show learning meshes only."""
+    from vehrecon_jax.config import SHIPPED_BOX_CORRECTION
+    from vehrecon_jax.detect.box_correction import read_box_correction
+
+    provenance = read_box_correction(SHIPPED_BOX_CORRECTION).provenance
+    split = load_script("cad_split").split_models(list_cad_models(shared_data / "cad"))
+    learn = {e.model_id for e in split["learn"]}
+    held_out = {e.model_id for e in split["benchmark"]}
+    for key in ("meshes", "check_meshes"):
+        used = set(provenance[key])
+        assert used and used <= learn and not used & held_out, key

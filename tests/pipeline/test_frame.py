@@ -342,3 +342,49 @@ def test_appearance_verifier_of_another_cnn_is_named_in_a_warning(tmp_path, capl
     (record,) = [r for r in caplog.records if "another CNN setting" in r.getMessage()]
     assert "weights_name: another_cnn -> cnn_narrow_scene_templates" in record.getMessage()
     assert "heatmap_size" not in record.getMessage()  # the same size is not named
+
+
+def test_the_box_correction_moves_the_fitted_boxes_after_the_detector_stage(
+    monkeypatch,
+    tmp_path,
+    demo_root,  # noqa: F811
+):
+    """With ``[detect] box_correction`` the sampler's observations carry the corrected left box
+    and a right box shifted by the same disparity (the boxes the heatmap terms read)."""
+    from vehrecon_jax.detect.box_correction import BoxCorrection, write_box_correction
+    from vehrecon_jax.pipeline import frame as frame_module
+
+    class Stop(Exception):
+        pass
+
+    seen = {}
+
+    def capture(key, initials, observations, energy_fn, config, **kwargs):
+        seen["observations"] = observations
+        raise Stop
+
+    monkeypatch.setattr(frame_module, "infer_vehicles", capture)
+    path = tmp_path / "box.json"
+    write_box_correction(path, BoxCorrection((20.0,), ((3.0, -1.0, -2.0, -4.0),)))
+    frame = KittiDataset(demo_root.parent).frame("000000")
+    left, right = frame.load_stereo()
+    rig = frame.load_calib().rig
+    model = load_shape_model()
+    boxes = {}
+    for name, detect in (("plain", {}), ("corrected", {"box_correction": str(path)})):
+        config = load_config(overrides={"smc": SMALL_SMC, "cnn": {"weights": ""}, "detect": detect})
+        with pytest.raises(Stop):
+            Reconstructor(config, model=model).reconstruct_frame(left, right, rig)
+        boxes[name] = [np.asarray(o.heatmap_boxes) for o in seen["observations"]]
+    assert len(boxes["plain"]) == len(boxes["corrected"]) >= 2
+    height, width = left.shape[:2]
+    for (left0, right0), (left1, right1) in zip(boxes["plain"], boxes["corrected"], strict=True):
+        assert not np.allclose(left0, left1)
+        on_border = [left0[0] <= 1, left0[1] <= 1, left0[2] >= width - 2, left0[3] >= height - 2]
+        expected = np.where(on_border, left0, left0 + np.array([3.0, -1.0, -2.0, -4.0]))
+        np.testing.assert_allclose(left1, expected, atol=1e-4)
+        # the right box keeps the left box's disparity at either end
+        np.testing.assert_allclose(
+            left1[[0, 2]] - right1[[0, 2]], left0[[0, 2]] - right0[[0, 2]], atol=1e-3
+        )
+        np.testing.assert_allclose(right1[[1, 3]], left1[[1, 3]])

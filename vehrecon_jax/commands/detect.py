@@ -63,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
     image_shape = left.shape[:2]
     if source == "stereo":
         # the frame's own detector stage: the rules, then the verifiers the config turns on
-        # ([detect] verifier on the clusters, appearance_verifier on the CNN's heatmaps)
+        # ([detect] verifier on the clusters, appearance_verifier on the CNN's heatmaps), then
+        # the box correction ([detect] box_correction)
         detect = dataclasses.replace(config.detect, source="stereo")
         config = dataclasses.replace(config, detect=detect)
         layout = stages.frame_layout(left, right, rig, config)
@@ -74,6 +75,8 @@ def run(args: argparse.Namespace) -> int:
             detections = reconstructor_for(config).detector_output(
                 left, right, rig, layout, detections
             )
+        else:
+            detections = stages.correct_boxes(detections, image_shape, detect)
     elif source == "labels":
         if args.labels is None:
             raise InputError("--labels", "source 'labels' needs a KITTI label file (--labels FILE)")

@@ -198,7 +198,8 @@ def rules_differ(verifier: ClusterVerifier, config) -> list[str]:
     default = dataclasses.asdict(type(config)())
     changed = []
     for k in sorted(now):
-        if k in ("source", "label_types", "verifier", "appearance_verifier"):
+        # box_correction moves the boxes after both verifiers have read them (pipeline/frame.py)
+        if k in ("source", "label_types", "verifier", "appearance_verifier", "box_correction"):
             continue
         then = learned.get(k, json.loads(json.dumps(default[k])))
         if json.loads(json.dumps(now[k])) != then:

@@ -43,7 +43,7 @@ from vehrecon_jax.pipeline.observations import initial_particle_of, vehicle_obse
 from vehrecon_jax.shape.model import ShapeModel
 from vehrecon_jax.state import VehicleState
 from vehrecon_jax.stereo.scene_layout import SceneLayout
-from vehrecon_jax.stereo.vehicle_points import VehicleObservation
+from vehrecon_jax.stereo.vehicle_points import VehicleObservation, right_box_from_disparity
 from vehrecon_jax.variants import CNN_TERMS
 
 log = logging.getLogger(__name__)
@@ -248,6 +248,27 @@ class Reconstructor:
             focal_baseline=rig.fx * rig.baseline,
         )
 
+    def correct_boxes(self, layout: SceneLayout, detections, kept, stereo_obs):
+        """``[detect] box_correction`` on the detections ``kept`` (indices into ``detections``)
+        and on their points' boxes (the right box re-derived from the corrected left one):
+        returns (detections, stereo_obs, whether any box moved)."""
+        image_shape = layout.cloud.image_shape
+        moved = stages.correct_boxes([detections[i] for i in kept], image_shape, self.config.detect)
+        detections, observations, changed = list(detections), list(stereo_obs), False
+        for j, (index, detection) in enumerate(zip(kept, moved, strict=True)):
+            if detection.box == detections[index].box:
+                continue
+            changed = True
+            detections[index] = detection
+            obs = observations[j]
+            left_box = np.asarray(detection.box, np.float32)
+            disparity = layout.disparity[obs.pixels[:, 1], obs.pixels[:, 0]]
+            observations[j] = obs._replace(
+                left_box=left_box,
+                right_box=right_box_from_disparity(left_box, obs.pixels, disparity),
+            )
+        return detections, observations, changed
+
     def verify_appearance(self, detections, kept, stereo_obs, predictions, skipped):
         """``[detect] appearance_verifier`` on the detections ``kept`` (indices into
         ``detections``, with their points ``stereo_obs`` and CNN ``predictions``): returns
@@ -284,16 +305,18 @@ class Reconstructor:
     def detector_output(self, left, right, rig: StereoRig, layout: SceneLayout, detections):
         """The detections of a frame's detector stage as it ends: ``detections`` less those the
         appearance verifier rejects (it reads a one-crop CNN pass), rescored by it; all of them
-        without the verifier. Detections without stereo points stay (the frame skips them for
-        want of points, and they count as the detector's output, as in ``vehrecon evaluate``)."""
+        without the verifier; boxes corrected by ``[detect] box_correction`` last. Detections
+        without stereo points stay (the frame skips them for want of points, and they count as
+        the detector's output, as in ``vehrecon evaluate``)."""
         detections = list(detections)
         if self.appearance_verifier is None:
-            return detections
+            return stages.correct_boxes(detections, left.shape[:2], self.config.detect)
         kept, points, skipped = self.vehicle_points(layout, detections, left.shape[:2])
         predictions = self.predict_cnn(left, right, rig, layout, points, screening=True)
         rescored, _, _, _ = self.verify_appearance(detections, kept, points, predictions, skipped)
         rejected = {i for i, reason in skipped if reason.startswith(REJECTED_BY_VERIFIER)}
-        return [d for i, d in enumerate(rescored) if i not in rejected]
+        kept_detections = [d for i, d in enumerate(rescored) if i not in rejected]
+        return stages.correct_boxes(kept_detections, left.shape[:2], self.config.detect)
 
     # -- the frame ------------------------------------------------------------------------------
 
@@ -343,6 +366,8 @@ class Reconstructor:
             )
         detections = list(detections)
         kept, stereo_obs, skipped = self.vehicle_points(layout, detections, image_shape)
+        if self.appearance_verifier is None:
+            detections, stereo_obs, _ = self.correct_boxes(layout, detections, kept, stereo_obs)
         timings["detection_s"] = time.perf_counter() - started
 
         # the CNN, and the appearance verifier on its heatmaps (counted as detection); with
@@ -356,11 +381,16 @@ class Reconstructor:
         detections, kept, stereo_obs, predictions = self.verify_appearance(
             detections, kept, stereo_obs, predictions, skipped
         )
+        corrected_late = False
+        if self.appearance_verifier is not None:  # the verifier read the uncorrected crops
+            detections, stereo_obs, corrected_late = self.correct_boxes(
+                layout, detections, kept, stereo_obs
+            )
         kept_detections = [detections[i] for i in kept]
         if config.scene.clear_under_vehicles and kept:
             layout = stages.free_space_for_prior(layout, kept_detections, image_shape, config)
         timings["detection_s"] += time.perf_counter() - started
-        if screening and kept:
+        if (screening or corrected_late) and kept:
             started = time.perf_counter()
             predictions = self.predict_cnn(left, right, rig, layout, stereo_obs)
             timings["cnn_s"] += time.perf_counter() - started

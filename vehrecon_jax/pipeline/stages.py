@@ -4,12 +4,19 @@ scene layout, the detector, the vehicles' points, the free-space grid the positi
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from vehrecon_jax.config import Config, DetectConfig, SceneConfig, verifier_path
+from vehrecon_jax.config import (
+    Config,
+    DetectConfig,
+    SceneConfig,
+    box_correction_path,
+    verifier_path,
+)
 from vehrecon_jax.data.kitti import Label
 from vehrecon_jax.detect.detection import Detection
 from vehrecon_jax.detect.under_vehicle import ground_under_vehicles
@@ -65,6 +72,33 @@ def detect(
     from vehrecon_jax.detect.detections_file import read_detections
 
     return read_detections(detections_path or source, image_shape)
+
+
+def correct_boxes(
+    detections: Sequence[Detection], image_shape, config: DetectConfig
+) -> list[Detection]:
+    """The stereo detections with ``[detect] box_correction`` applied to their boxes; the
+    others, and all when it is off, unchanged. The detector's stage ends with it, after both
+    verifiers, which were learned on (and read crops of) uncorrected boxes."""
+    path = box_correction_path(config)
+    if path is None:
+        return list(detections)
+    from vehrecon_jax.detect.box_correction import correct_detections
+    from vehrecon_jax.detect.stereo_detector import CLUSTER_FEATURES
+
+    return correct_detections(
+        detections,
+        _box_correction(str(path)),
+        image_shape,
+        CLUSTER_FEATURES.index("median_depth_m"),
+    )
+
+
+@functools.cache
+def _box_correction(path: str):
+    from vehrecon_jax.detect.box_correction import read_box_correction
+
+    return read_box_correction(path)
 
 
 def vehicle_points(
