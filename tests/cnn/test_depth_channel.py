@@ -75,15 +75,20 @@ def test_encoding_is_the_preprocessing_inverse_up_to_quantisation(value):
     assert abs(back - np.clip(value, -1, 1)) <= 1.0 / 255 + 1e-6
 
 
-def test_a_widened_network_computes_the_rgb_network_exactly():
+def test_a_widened_network_computes_the_rgb_network_to_rounding():
     variables = init_variables(TINY, jax.random.key(0), SIZE)
     wide = dataclasses.replace(TINY, input_channels=4)
     widened = with_input_channels(variables, TINY, 4)
     x = np.random.default_rng(0).random((2, SIZE, SIZE, 4)).astype(np.float32)
     a = MultiBranchCNN(TINY).apply(variables, x[..., :3])
     b = MultiBranchCNN(wide).apply(widened, x)
-    np.testing.assert_array_equal(np.asarray(a.viewpoint_probs), np.asarray(b.viewpoint_probs))
-    np.testing.assert_array_equal(np.asarray(a.heatmaps), np.asarray(b.heatmaps))
+    # A zero-weight channel adds exact zeros, but XLA may sum a 4-channel convolution in another
+    # order than a 3-channel one (seen on one CPU: 6 of 128 probabilities 1 ulp apart), so the
+    # check is to float32 rounding; a channel that leaked would differ by orders more.
+    np.testing.assert_allclose(
+        np.asarray(a.viewpoint_probs), np.asarray(b.viewpoint_probs), rtol=1e-6, atol=0
+    )
+    np.testing.assert_allclose(np.asarray(a.heatmaps), np.asarray(b.heatmaps), rtol=1e-6, atol=1e-9)
     # and the new channel is live once its weights move
     kernel = widened["params"]["input_branch"]["block1_conv1"]["conv"]["kernel"]
     assert kernel.shape[2] == 4 and not np.asarray(kernel[:, :, 3]).any()

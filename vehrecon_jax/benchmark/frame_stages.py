@@ -55,9 +55,11 @@ def verified_detect_config() -> DetectConfig:
 
 
 def appearance_detect_config() -> DetectConfig:
-    """The rules the shipped appearance verifier was learned with, with it on: what
-    ``experiments/configs/detector/appearance.toml`` sets."""
-    return _shipped_rules(SHIPPED_APPEARANCE_VERIFIER, appearance_verifier="shipped")
+    """The rules the shipped appearance verifier was learned with, with it and the shipped box
+    correction on: what ``experiments/configs/detector/appearance.toml`` sets."""
+    return _shipped_rules(
+        SHIPPED_APPEARANCE_VERIFIER, appearance_verifier="shipped", box_correction="shipped"
+    )
 
 
 def _appearance_detection(reconstructor, layout, rig, left, right) -> list:
