@@ -204,6 +204,9 @@ class SMCConfig:
     refine_method: str = "adam"  # "adam" | "lbfgs" (both from optax)
     refine_steps: int = 50  # optimiser steps of the refinement
     refine_learning_rate: float = 0.01  # step size of the refinement
+    # Seeds refined: the k lowest-energy of the n_b (the others stay as sampled); 0: all n_b.
+    # The refinement's cost is about linear in it (the package default refines all).
+    refine_seeds: int = 0
     # Padding for vmap over vehicles: per-vehicle point counts are padded to the smallest
     # bucket that holds them, the vehicle count to the smallest vehicle bucket (one compilation
     # per bucket pair); beyond the largest bucket, the next multiple of it.
@@ -231,6 +234,11 @@ class SMCConfig:
             raise ValueError("shrink must be in (0, 1]")
         _choice("refine_method", self.refine_method, ("adam", "lbfgs"))
         _positive("refine_learning_rate", self.refine_learning_rate)
+        if not 0 <= self.refine_seeds <= self.n_seeds:
+            raise ValueError(
+                f"refine_seeds must be in [0, n_seeds = {self.n_seeds}] (0: all seeds), "
+                f"got {self.refine_seeds}"
+            )
         for name in ("point_buckets", "vehicle_buckets"):
             buckets = tuple(int(b) for b in getattr(self, name))  # TOML gives lists: hashable
             if not buckets or any(b <= 0 for b in buckets) or list(buckets) != sorted(buckets):

@@ -105,3 +105,35 @@ def test_non_finite_gradients_are_zeroed():
         assert np.all(np.isfinite(np.asarray(leaf)))
     before = np.asarray(jax.vmap(lambda s: nan_gradient(s, TARGET))(start))
     assert np.all(np.asarray(energies) < before)
+
+
+@pytest.mark.parametrize("k", [1, 3])
+def test_refine_seeds_k_refines_the_k_lowest_seeds_and_keeps_the_rest_as_sampled(k):
+    from vehrecon_jax.inference.estimate import infer_vehicle
+
+    base = dataclasses.replace(
+        SMCConfig(), n_particles=40, n_iterations=3, n_seeds=4, refine=True, refine_steps=20
+    )
+    start = VehicleState(TARGET[0] + 1.0, TARGET[1] + 0.5, TARGET[2] + 0.5)
+    run = jax.jit(infer_vehicle, static_argnames=("energy_fn", "config"))
+    key = jax.random.key(3)
+    every = run(key, start, smooth, TARGET, base)
+    some = run(key, start, smooth, TARGET, dataclasses.replace(base, refine_seeds=k))
+    unrefined = run(key, start, smooth, TARGET, dataclasses.replace(base, refine=False))
+    for got, want_refined, want_sampled in zip(
+        jax.tree_util.tree_leaves(some.seeds),
+        jax.tree_util.tree_leaves(every.seeds),
+        jax.tree_util.tree_leaves(unrefined.seeds),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(np.asarray(got)[:k], np.asarray(want_refined)[:k])
+        np.testing.assert_array_equal(np.asarray(got)[k:], np.asarray(want_sampled)[k:])
+    assert float(some.energy) <= float(unrefined.energy)
+    assert float(some.energy) == float(np.min(np.asarray(some.seed_energies)))
+
+
+def test_refine_seeds_outside_zero_to_n_seeds_is_refused():
+    with pytest.raises(ValueError, match="refine_seeds"):
+        SMCConfig(refine_seeds=11)
+    with pytest.raises(ValueError, match="refine_seeds"):
+        SMCConfig(refine_seeds=-1)

@@ -27,7 +27,8 @@ class InferenceResult(NamedTuple):
       sampled, sampled_energy: the paper's result, best particle of the last iteration.
       best_particle, best_energy: the lowest energy the sampler saw in any iteration.
       seeds, seed_energies: the n_b lowest-energy particles of the last iteration, lowest first
-        (after refinement when ``config.refine``, same order).
+        (after refinement when ``config.refine``, same order; with ``config.refine_seeds`` = k
+        only the first k are refined, the others as sampled).
       trace: per-iteration record (:class:`~vehrecon_jax.inference.smc.SMCTrace`).
     """
 
@@ -50,7 +51,12 @@ def infer_vehicle(
     seeds, seed_energies = select_seeds(final.particles, final.energies, config.n_seeds)
     estimate, energy = final.population_best_particle, final.population_best_energy
     if config.refine:
-        seeds, seed_energies = refine_seeds(seeds, energy_fn, obs, config)
+        k = config.refine_seeds or config.n_seeds  # seeds come lowest first
+        refined, refined_energies = refine_seeds(
+            jax.tree_util.tree_map(lambda x: x[:k], seeds), energy_fn, obs, config
+        )
+        seeds = jax.tree_util.tree_map(lambda r, s: s.at[:k].set(r), refined, seeds)
+        seed_energies = seed_energies.at[:k].set(refined_energies)
         index = jnp.argmin(seed_energies)
         refined = jax.tree_util.tree_map(lambda x: x[index], seeds)
         better = seed_energies[index] < energy
