@@ -16,7 +16,7 @@ from vehrecon_jax.shape.cad import list_cad_models
 REPO = Path(__file__).resolve().parents[2]
 #: config file -> the report of the run that made it (docs/results/learned_weights/)
 LEARNED = {
-    "learned_weights": "full",
+    "learned_weights": "full_refine",
     "learned_weights_base_k_w": "base_k_w",
 }
 
