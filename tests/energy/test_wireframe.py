@@ -213,8 +213,11 @@ def test_side_pairs_are_the_edge_side_memberships_and_none_when_traced():
     assert sides[pairs.edge, pairs.side].all()
     # the budget: the most (visible edge, side) pairs of any viewpoint, counted here directly
     table = np.asarray(model.visibility_edges)
-    most = max(int((table[i, j][:, None] & sides).sum()) for i in range(table.shape[0])
-               for j in range(table.shape[1]))
+    most = max(
+        int((table[i, j][:, None] & sides).sum())
+        for i in range(table.shape[0])
+        for j in range(table.shape[1])
+    )
     assert pairs.budget == most < len(pairs.edge)
     seen = jax.jit(lambda m: jnp.zeros(1 if side_pairs(m) is None else 2))(model).shape[0]
     assert seen == 1
@@ -251,8 +254,11 @@ def test_the_pair_scan_equals_a_broadcast_minimum_per_side(seed):
     valid = rng.random(n_pairs) < 0.7
     got = np.asarray(
         nearest_pair_measure(
-            jnp.asarray(pixels, jnp.float32), jnp.asarray(uv, jnp.float32),
-            jnp.asarray(blur, jnp.float32), jnp.asarray(side, jnp.int32), jnp.asarray(valid),
+            jnp.asarray(pixels, jnp.float32),
+            jnp.asarray(uv, jnp.float32),
+            jnp.asarray(blur, jnp.float32),
+            jnp.asarray(side, jnp.int32),
+            jnp.asarray(valid),
         )
     )
     d = uv[:, 1] - uv[:, 0]

@@ -98,7 +98,8 @@ def _scan_pairs(pixels, pair_uv, pair_blur, pair_side, pair_valid, carry_index: 
         value = segment_distance_sq_2d(px, py, uv[0], uv[1]) / (2.0 * blur**2)
         row = jax.lax.dynamic_index_in_dim(nearest, side, keepdims=False)
         if carry_index:
-            row = jnp.where(valid, jnp.minimum(row, pack_distance_and_index(value, index, bits)), row)
+            packed = pack_distance_and_index(value, index, bits)
+            row = jnp.where(valid, jnp.minimum(row, packed), row)
         else:  # a compare and a select (select_minmax), the pair's validity folded in
             row = jnp.where(valid & (value < row), value, row)
         return jax.lax.dynamic_update_index_in_dim(nearest, row, side, 0), None
