@@ -101,6 +101,13 @@ def test_learn_weights_end_to_end(tmp_path, demo_root, capsys):  # noqa: F811
     chosen = next(c for c in selection["candidates"] if c["name"] == selection["selected"])
     assert chosen["weights"] == report["weights"]
     assert selection["candidates"][1]["weights"] == pytest.approx(report["fit_weights"])
+    # the ranking fit's own interval (alpha 1) beside the selected weights' one
+    assert set(report["fit_bootstrap"]) == set(report["terms"])
+    for interval in report["fit_bootstrap"].values():
+        assert interval["p2.5"] <= interval["p97.5"] and interval["std"] >= 0
+    assert report["fit_bootstrap"]["shape"]["std"] == 0.0  # not informative: kept at 1
+    if selection["selected"] == "alpha=1":
+        assert report["fit_bootstrap"] == report["bootstrap"]
 
     cached = sorted((tmp_path / "learned" / "weights.toml.cache").rglob("*.npz"))
     assert len(cached) == 6  # (2 rounds + 1 candidate) x 2 frames

@@ -11,7 +11,8 @@ weights on all rounds' vehicles so far, and the next round runs the sampler with
 Outputs, beside ``--out`` (a TOML config with the learned ``[energy]`` weights, usable as
 ``--config`` of ``reconstruct`` and ``experiments/ablation.py``):
 
-- ``OUT.report.json``: weights per round, bootstrap mean / std / 2.5-97.5 % per term, the
+- ``OUT.report.json``: weights per round, bootstrap mean / std / 2.5-97.5 % per term (of the
+  selected weights, ``bootstrap``, and of the ranking fit itself, ``fit_bootstrap``), the
   fraction of vehicles whose truth beats all its wrong states under the paper's and the learned
   weights, the sampler's pose errors per round, the frames and CAD models learned from;
 - ``OUT.png``: the weights with their bootstrap intervals beside the paper's;
@@ -345,6 +346,20 @@ def interpolated(start, fitted, informative, alpha: float) -> np.ndarray:
     return weights
 
 
+def weight_intervals(names, draws: np.ndarray) -> dict:
+    """Per term of ``draws`` (resamples x terms): mean, std and the 2.5 / 97.5 % percentiles."""
+    intervals = {}
+    for k, name in enumerate(names):
+        column = draws[:, k]
+        intervals[name] = {
+            "mean": float(column.mean()),
+            "std": float(column.std(ddof=1)) if len(column) > 1 else 0.0,
+            "p2.5": float(np.percentile(column, 2.5)),
+            "p97.5": float(np.percentile(column, 97.5)),
+        }
+    return intervals
+
+
 #: Sampler figures a candidate may not lose by more than ``--max-loss-points``.
 GUARDED = ("t75_percent", "theta5_percent")
 
@@ -449,6 +464,15 @@ def weights_toml(names, weights, report: dict, command: str) -> str:
             lines.append(
                 f"#   {name}: {b['mean']:.3f} +- {b['std']:.3f} [{b['p2.5']:.3f}, {b['p97.5']:.3f}]"
             )
+    if selection["selected"] == "config" and report.get("fit_bootstrap"):
+        lines.append("# (the config's own weights were kept; the ranking fit, alpha 1, was:)")
+        for name in names:
+            b = report["fit_bootstrap"].get(name)
+            if b:
+                lines.append(
+                    f"#   {name}: {report['fit_weights'][name]:.3f}, bootstrap {b['mean']:.3f} "
+                    f"+- {b['std']:.3f} [{b['p2.5']:.3f}, {b['p97.5']:.3f}]"
+                )
     lines += ["# Re-learn whenever the CNN, the shape model or a term changes.", "", "[energy]"]
     written = set()
     for name, value in zip(names, weights, strict=True):
@@ -617,17 +641,17 @@ def learn_term_weights(
         if settings.bootstrap
         else None
     )
-    bootstrap = {}
+    bootstrap, fit_bootstrap = {}, {}
     if draws is not None and len(draws):
-        draws = np.stack([interpolated(start, d, fit.informative, alpha) for d in draws])
-        for k, name in enumerate(names):
-            column = draws[:, k]
-            bootstrap[name] = {
-                "mean": float(column.mean()),
-                "std": float(column.std(ddof=1)) if len(column) > 1 else 0.0,
-                "p2.5": float(np.percentile(column, 2.5)),
-                "p97.5": float(np.percentile(column, 97.5)),
-            }
+        # The interval of the selected weights, and of the ranking fit itself (alpha 1): when the
+        # sampler keeps the config's weights (alpha 0) the first is a point, the second still
+        # says how well the data pin the fit down.
+        bootstrap = weight_intervals(
+            names, np.stack([interpolated(start, d, fit.informative, alpha) for d in draws])
+        )
+        fit_bootstrap = weight_intervals(
+            names, np.stack([interpolated(start, d, fit.informative, 1.0) for d in draws])
+        )
     paper = np.ones(len(names))
     typical = np.where(fit.informative, scale_gaps(problem), 0.0)
     models = scene_models(root)
@@ -660,6 +684,7 @@ def learn_term_weights(
         },
         "temperature": fit.temperature,
         "bootstrap": bootstrap,
+        "fit_bootstrap": fit_bootstrap,
         "bootstrap_resamples": int(0 if draws is None else len(draws)),
         "vehicles": int(len(set(groups))),
         "vehicle_rows": int(problem.gaps.shape[0]),
