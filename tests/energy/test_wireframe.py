@@ -201,82 +201,37 @@ def _template_scene(seed):
     return model, obs, state
 
 
-def test_side_pairs_are_the_edge_side_memberships_and_none_when_traced():
+def test_the_edge_budget_is_the_tables_most_visible_edges_and_all_edges_when_traced():
     import jax
 
-    from vehrecon_jax.energy.wireframe import side_pairs
+    from vehrecon_jax.energy.wireframe import edge_budget
 
     model, _, _ = _template_scene(0)
-    sides = np.asarray(model.edge_sides)
-    pairs = side_pairs(model)
-    assert len(pairs.edge) == sides.sum() > sides.shape[0]  # some edges belong to two sides
-    assert sides[pairs.edge, pairs.side].all()
-    # the budget: the most (visible edge, side) pairs of any viewpoint, counted here directly
     table = np.asarray(model.visibility_edges)
-    most = max(
-        int((table[i, j][:, None] & sides).sum())
-        for i in range(table.shape[0])
-        for j in range(table.shape[1])
-    )
-    assert pairs.budget == most < len(pairs.edge)
-    seen = jax.jit(lambda m: jnp.zeros(1 if side_pairs(m) is None else 2))(model).shape[0]
-    assert seen == 1
+    assert edge_budget(model) == table.sum(axis=-1).max() < model.edges.shape[0]
+    seen = jax.jit(lambda m: jnp.zeros(edge_budget(m)))(model).shape[0]
+    assert seen == model.edges.shape[0]
 
 
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.integers(1, 12))
-def test_visible_first_gathers_every_valid_entry_in_order(seed, n_active):
+def test_visible_first_gathers_every_edge_of_a_side_in_order(seed, n_active):
     from vehrecon_jax.energy.wireframe import visible_first
 
     rng = np.random.default_rng(seed)
-    valid = np.zeros(20, bool)
+    in_side = np.zeros((20, 4), bool)
     active = np.sort(rng.choice(20, n_active, replace=False))
-    valid[active] = True
-    order = np.asarray(visible_first(jnp.asarray(valid), 12))
+    in_side[active, rng.integers(0, 4, n_active)] = True
+    order = np.asarray(visible_first(jnp.asarray(in_side), 12))
     assert order.shape == (12,)
     np.testing.assert_array_equal(order[:n_active], active)
-    assert not valid[order[n_active:]].any()
-
-
-@settings(max_examples=25, deadline=None)
-@given(st.integers(0, 2**31 - 1))
-def test_the_pair_scan_equals_a_broadcast_minimum_per_side(seed):
-    """Each pair updates its own side's row only: against a NumPy float64 broadcast over pairs
-    with the side membership as a mask (another formulation), and empty sides give inf."""
-    from vehrecon_jax.energy.wireframe import nearest_pair_measure
-
-    rng = np.random.default_rng(seed)
-    n_pairs = int(rng.integers(1, 10))
-    pixels = rng.uniform(0, 20, (30, 2))
-    uv = rng.uniform(0, 20, (n_pairs, 2, 2))
-    blur = rng.uniform(0.5, 3.0, n_pairs)
-    side = rng.integers(0, 4, n_pairs)
-    valid = rng.random(n_pairs) < 0.7
-    got = np.asarray(
-        nearest_pair_measure(
-            jnp.asarray(pixels, jnp.float32),
-            jnp.asarray(uv, jnp.float32),
-            jnp.asarray(blur, jnp.float32),
-            jnp.asarray(side, jnp.int32),
-            jnp.asarray(valid),
-        )
-    )
-    d = uv[:, 1] - uv[:, 0]
-    off = pixels[None] - uv[:, None, 0]
-    t = np.clip(np.sum(off * d[:, None], -1) / np.maximum(np.sum(d**2, -1), 1e-12)[:, None], 0, 1)
-    dist_sq = np.sum((off - t[..., None] * d[:, None]) ** 2, -1)  # (B, N)
-    measure = dist_sq / (2.0 * blur[:, None] ** 2)
-    for w in range(4):
-        member = valid & (side == w)
-        want = measure[member].min(axis=0) if member.any() else np.full(30, np.inf)
-        np.testing.assert_allclose(got[w], want, rtol=2e-5, atol=1e-5)
+    assert not in_side[order[n_active:]].any()
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_the_scan_over_visible_edges_equals_the_scan_over_all_edges(seed, monkeypatch):
-    """The sampler closes over its model, so the term scans only the table's budget of visible
-    (edge, side) pairs; the value must be bit for bit the one of the scan over every edge of
-    every side (the traced model's path), the gradient equal."""
+    """The sampler closes over its model, so the term scans only the table's budget of edges;
+    the value must be bit for bit the one of the scan over every edge, the gradient equal."""
     import jax
 
     from vehrecon_jax.energy import wireframe
@@ -288,7 +243,7 @@ def test_the_scan_over_visible_edges_equals_the_scan_over_all_edges(seed, monkey
         return bound(perturb(state, seed, 0.3), obs)
 
     compact_value, compact_grad = value_and_grad()
-    monkeypatch.setattr(wireframe, "side_pairs", lambda m: None)
+    monkeypatch.setattr(wireframe, "edge_budget", lambda m: int(m.edges.shape[0]))
     full_value, full_grad = value_and_grad()
     assert float(full_value) < 0.0
     assert float(compact_value) == float(full_value)
