@@ -95,6 +95,15 @@ def test_cnn_weights_names_shipped_none_or_a_folder():
         ("split_width_m", "-1.0", "split_width_m"),
         ("mask_top_margin_m", "-0.1", "mask_top_margin_m"),
         ("structure_min_fraction", "1.5", "structure_min_fraction"),
+        ("max_width_m", "nan", "max_width_m must be a number"),
+        ("label_box_margin_m", "nan", "label_box_margin_m must be a number"),
+        ("split_valley_ratio", "nan", "split_valley_ratio must be a number"),
+        ("max_width_m", "-1.0", "max_width_m must be positive"),
+        ("min_box_width_m", "-0.1", "min_box_width_m must be >= 0"),
+        ("min_top_m", "3.0", "min_top_m <= max_top_m"),
+        ("split_valley_ratio", "1.5", "split_valley_ratio"),
+        ("min_cluster_points", "-5", "min_cluster_points must be an integer >= 1"),
+        ("min_cell_points", "0", "min_cell_points must be an integer >= 1"),
     ],
 )
 def test_detector_rules_are_checked_with_the_file_named(tmp_path, key, value, message):

@@ -208,13 +208,15 @@ class SMCConfig:
     # The refinement's cost is about linear in it (the package default refines all).
     refine_seeds: int = 0
     # Padding for vmap over vehicles: per-vehicle point counts are padded to the smallest
-    # bucket that holds them, the vehicle count to the smallest vehicle bucket (one compilation
-    # per bucket pair); beyond the largest bucket, the next multiple of it.
+    # bucket that holds them; the vehicles run in calls of the largest vehicle bucket they fill,
+    # a remainder padded to the smallest (5 vehicles: 4 + 1; inference/batching.py
+    # vehicle_chunks), one compilation per bucket pair; beyond the largest, its next multiple.
     point_buckets: tuple[int, ...] = (256, 512, 1024, 2048, 4096)
     # vehicle counts compiled for (see point_buckets)
     vehicle_buckets: tuple[int, ...] = (1, 2, 4, 8, 16, 32)
-    # Vehicles evaluated at once inside the compiled call (lax.map with this batch size over a
-    # vmap): bounds memory, which grows with vehicles x particles x energy temporaries. 0: all.
+    # Vehicles evaluated at once inside each compiled call (lax.map with this batch size over a
+    # vmap): bounds memory, which grows with vehicles x particles x energy temporaries. 0: all
+    # at once, and all vehicles in one call padded to the bucket of their count.
     vehicle_batch_size: int = 4
 
     def __post_init__(self):
@@ -432,6 +434,24 @@ class DetectConfig:
             raise ValueError("mask_top_margin_m must be >= 0 (inf: no cap)")
         if not 0.0 <= self.structure_min_fraction <= 1.0:
             raise ValueError("structure_min_fraction must lie in [0, 1]")
+        # NaN fails every comparison, so a rule set to it would silently drop every cluster
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if isinstance(value, float) and math.isnan(value):
+                raise ValueError(f"{field.name} must be a number, not NaN")
+        for name in ("max_width_m", "split_length_m", "max_box_height_m", "max_top_m"):
+            _positive(name, getattr(self, name))
+        for name in ("label_box_margin_m", "min_top_m", "min_box_height_px", "min_box_width_m"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.min_top_m > self.max_top_m:
+            raise ValueError("need min_top_m <= max_top_m")
+        if not 0.0 <= self.split_valley_ratio <= 1.0:
+            raise ValueError("split_valley_ratio must lie in [0, 1]")
+        for name in ("min_cell_points", "min_cluster_points"):
+            value = getattr(self, name)
+            if int(value) != value or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
 
 
 SHIPPED_VERIFIER = Path(__file__).parent / "assets" / "detector_verifier.json"

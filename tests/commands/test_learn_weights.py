@@ -116,3 +116,20 @@ def test_learn_weights_end_to_end(tmp_path, demo_root, capsys):  # noqa: F811
     assert [p.stat().st_mtime_ns for p in cached] == stamps
     again = json.loads((tmp_path / "learned" / "weights.toml.report.json").read_text())
     assert again["weights"] == report["weights"]
+
+    # --resume with settings that change a frame's draws refuses the cache, naming the change
+    changed = [*argv[: argv.index("--per-kind") + 1], "2", *argv[argv.index("--per-kind") + 2 :]]
+    capsys.readouterr()
+    assert cli.main([*changed, "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "cached with other settings" in err and "per_kind: 3 -> 2" in err
+    assert [p.stat().st_mtime_ns for p in cached] == stamps
+    records = sorted((tmp_path / "learned" / "weights.toml.cache").rglob("settings.json"))
+    assert [r.parent.name for r in records] == ["candidate0_alpha1", "round0", "round1"]
+    # round 1 was sampled with round 0's weights, and its record says so
+    round1 = json.loads(records[2].read_text())
+    assert round1["settings"]["per_kind"] == 3
+    assert (
+        round1["config"]["config_sha256"]
+        != json.loads(records[1].read_text())["config"]["config_sha256"]
+    )

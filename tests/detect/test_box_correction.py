@@ -40,9 +40,12 @@ def test_correct_box_moves_each_edge_and_clips_to_the_image():
     # an edge on the image's border stays (a truncated vehicle), the others move
     assert correct_box((0, 0, 30, 40), 10.0, TABLE, (375, 1242)) == (0, 0, 28, 30)
     assert correct_box((900, 150, 1241, 374), 10.0, TABLE, (375, 1242)) == (904, 149, 1241, 374)
-    # a move past the border is clipped
+    # an edge within a pixel of the border counts as on it; one just beyond moves
     assert correct_box((100, 0.5, 150, 40), 10.0, TABLE, (375, 1242))[1] == 0.5
     assert correct_box((100, 2.0, 150, 40), 10.0, TABLE, (375, 1242))[1] == 1.0
+    # a move past the border is clipped to it, on every side
+    outward = BoxCorrection((10.0,), ((-5.0, -5.0, 5.0, 5.0),))
+    assert correct_box((2, 2, 1238, 370), 10.0, outward, (375, 1242)) == (0, 0, 1241, 374)
     # a box the correction would empty is kept as it was
     tiny = (100.0, 50.0, 104.0, 60.0)
     assert correct_box(tiny, 10.0, TABLE, (375, 1242)) == tiny

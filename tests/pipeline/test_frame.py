@@ -388,3 +388,32 @@ def test_the_box_correction_moves_the_fitted_boxes_after_the_detector_stage(
             left1[[0, 2]] - right1[[0, 2]], left0[[0, 2]] - right0[[0, 2]], atol=1e-3
         )
         np.testing.assert_allclose(right1[[1, 3]], left1[[1, 3]])
+
+
+def test_the_box_correction_also_moves_detections_skipped_for_want_of_points(tmp_path):
+    """Detections without stereo points are the detector's output too (the frame's JSON and
+    ``vehrecon evaluate``'s detector table count them): their boxes are corrected as in
+    ``detector_output``; those the appearance verifier rejected stay as they were read."""
+    import types
+
+    from vehrecon_jax.detect.box_correction import BoxCorrection, write_box_correction
+    from vehrecon_jax.detect.detection import Detection
+    from vehrecon_jax.detect.stereo_detector import CLUSTER_FEATURES
+    from vehrecon_jax.pipeline.frame import REJECTED_BY_VERIFIER
+
+    path = tmp_path / "box.json"
+    write_box_correction(path, BoxCorrection((20.0,), ((3.0, -1.0, -2.0, -4.0),)))
+    overrides = {"cnn": {"weights": ""}, "detect": {"box_correction": str(path)}}
+    config = load_config(overrides=overrides)
+    features = [20.0] * len(CLUSTER_FEATURES)
+    box = (100.0, 50.0, 200.0, 120.0)
+    detections = [
+        Detection(box=box, score=0.9, source="stereo", features=tuple(features)) for _ in range(2)
+    ]
+    layout = types.SimpleNamespace(cloud=types.SimpleNamespace(image_shape=(375, 1242)))
+    skipped = [(0, "no stereo points"), (1, REJECTED_BY_VERIFIER + "p(vehicle) 0.1 < 0.3")]
+    reconstructor = Reconstructor(config, model=load_shape_model())
+    out, observations, moved = reconstructor.correct_boxes(layout, detections, [], [], skipped)
+    assert out[0].box == (103.0, 49.0, 198.0, 116.0)  # by hand: box + (3, -1, -2, -4)
+    assert out[1].box == box
+    assert observations == [] and moved is False

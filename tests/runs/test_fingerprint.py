@@ -1,5 +1,5 @@
-"""The settings fingerprint changes with the config, the seed, the shape model or the CNN weights,
-and says which."""
+"""The settings fingerprint changes with the config, the seed, the shape model, the CNN weights or
+the detector's files, and says which."""
 
 from __future__ import annotations
 
@@ -44,3 +44,41 @@ def test_shape_model_is_hashed(tmp_path):
     config = load_config(None, {"shape": {"asm_path": str(asset)}})
     components = run_fingerprint(config)
     assert components["shape_model_sha256"] and components["code_version"]
+
+
+def test_detector_files_are_hashed_by_content(tmp_path):
+    # a verifier, box correction or detections file rewritten at the same path must not let
+    # --resume keep frames made with the old one
+    correction = tmp_path / "box.json"
+    detections = tmp_path / "detections"
+    detections.mkdir()
+    (detections / "000000.txt").write_text("Car 0 0 0 1 2 3 4\n")
+    correction.write_text('{"offsets": 1}')
+    config = load_config(
+        None,
+        {
+            "cnn": {"weights": "none"},
+            "detect": {
+                "box_correction": str(correction),
+                "source": str(detections),
+                "appearance_verifier": str(tmp_path / "missing.json"),
+            },
+        },
+    )
+    first = run_fingerprint(config)
+    files = first["detector_files_sha256"]
+    assert set(files) == {"box_correction", "detections", "appearance_verifier"}
+    assert files["appearance_verifier"] is None  # missing: the run itself reports it
+    correction.write_text('{"offsets": 2}')
+    (detections / "000000.txt").write_text("Car 0 0 0 1 2 3 5\n")
+    run_fingerprint.cache_clear()
+    second = run_fingerprint(config)
+    changed = differences(first, second)
+    assert fingerprint_id(first) != fingerprint_id(second)
+    assert [line.split(":")[0] for line in changed] == ["detector_files_sha256"]
+    assert second["detector_files_sha256"]["box_correction"] != files["box_correction"]
+    assert second["detector_files_sha256"]["detections"] != files["detections"]
+
+
+def test_default_detector_reads_no_files():
+    assert run_fingerprint(_config())["detector_files_sha256"] == {}

@@ -78,8 +78,11 @@ def _pad_axis(x: np.ndarray, size: int, axis: int, value=0) -> np.ndarray:
 
 def stack_observations(observations: Sequence, config):
     """The energy's :class:`~vehrecon_jax.energy.observation.Observation` s of several vehicles
-    padded to the sampler's buckets of ``config`` (an ``SMCConfig``), as :func:`infer_vehicles`
-    pads them, so that a vmapped function of them compiles once per bucket.
+    padded to the sampler's buckets of ``config`` (an ``SMCConfig``): points per vehicle as
+    :func:`infer_vehicles` pads them, the vehicle count to one bucket (:func:`infer_vehicles`
+    runs them in chunks, :func:`vehicle_chunks`; vehicles are independent under ``vmap``, so
+    each vehicle's values are the same), so that a vmapped function of them compiles once per
+    bucket.
 
     Returns:
       (batched observation, number of vehicles, padded number of vehicles).
@@ -96,9 +99,9 @@ def stack_observations(observations: Sequence, config):
 
 def vehicle_terms(terms_fn, states: VehicleState, observations: Sequence, config) -> list[dict]:
     """Per-vehicle values of ``terms_fn(states, batch) -> {name: (V,) array}`` (a jitted vmap
-    over vehicles) at ``states`` (leading vehicle axis), the observations padded to the
-    sampler's buckets of ``config`` as :func:`infer_vehicles` pads them (so it compiles once per
-    bucket, not once per point count); padded vehicles repeat the first and are dropped.
+    over vehicles) at ``states`` (leading vehicle axis), the observations padded as
+    :func:`stack_observations` pads them (so it compiles once per bucket, not once per point
+    count); padded vehicles repeat the first and are dropped.
 
     Returns:
       one ``{name: float}`` per vehicle.

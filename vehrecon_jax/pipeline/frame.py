@@ -248,13 +248,24 @@ class Reconstructor:
             focal_baseline=rig.fx * rig.baseline,
         )
 
-    def correct_boxes(self, layout: SceneLayout, detections, kept, stereo_obs):
+    def correct_boxes(self, layout: SceneLayout, detections, kept, stereo_obs, skipped=()):
         """``[detect] box_correction`` on the detections ``kept`` (indices into ``detections``)
-        and on their points' boxes (the right box re-derived from the corrected left one):
-        returns (detections, stereo_obs, whether any box moved)."""
+        and on their points' boxes (the right box re-derived from the corrected left one), and
+        on the boxes of the ``skipped`` ones (index, reason) that the appearance verifier did
+        not reject (skipped for want of points, they still count as the detector's output, as
+        in :meth:`detector_output`): returns (detections, stereo_obs, whether any kept box
+        moved)."""
         image_shape = layout.cloud.image_shape
+        detections = list(detections)
+        unfitted = [i for i, reason in skipped if not reason.startswith(REJECTED_BY_VERIFIER)]
+        if unfitted:
+            corrected = stages.correct_boxes(
+                [detections[i] for i in unfitted], image_shape, self.config.detect
+            )
+            for index, detection in zip(unfitted, corrected, strict=True):
+                detections[index] = detection
         moved = stages.correct_boxes([detections[i] for i in kept], image_shape, self.config.detect)
-        detections, observations, changed = list(detections), list(stereo_obs), False
+        observations, changed = list(stereo_obs), False
         for j, (index, detection) in enumerate(zip(kept, moved, strict=True)):
             if detection.box == detections[index].box:
                 continue
@@ -367,7 +378,9 @@ class Reconstructor:
         detections = list(detections)
         kept, stereo_obs, skipped = self.vehicle_points(layout, detections, image_shape)
         if self.appearance_verifier is None:
-            detections, stereo_obs, _ = self.correct_boxes(layout, detections, kept, stereo_obs)
+            detections, stereo_obs, _ = self.correct_boxes(
+                layout, detections, kept, stereo_obs, skipped
+            )
         timings["detection_s"] = time.perf_counter() - started
 
         # the CNN, and the appearance verifier on its heatmaps (counted as detection); with
@@ -384,7 +397,7 @@ class Reconstructor:
         corrected_late = False
         if self.appearance_verifier is not None:  # the verifier read the uncorrected crops
             detections, stereo_obs, corrected_late = self.correct_boxes(
-                layout, detections, kept, stereo_obs
+                layout, detections, kept, stereo_obs, skipped
             )
         kept_detections = [detections[i] for i in kept]
         if config.scene.clear_under_vehicles and kept:

@@ -1,5 +1,6 @@
-"""The fingerprint of a run's settings: config (seed included), shape model, CNN weights and code
-version, hashed, so that ``--resume`` never mixes frames made with other settings.
+"""The fingerprint of a run's settings: config (seed included), shape model, CNN weights, the
+detector's files and code version, hashed, so that ``--resume`` never mixes frames made with
+other settings.
 
 ``run_fingerprint(config)`` returns the components (each a SHA-256 of the bytes it stands for, or
 a version string) and ``fingerprint_id`` one short hex id of them all. The shape model and CNN
@@ -56,6 +57,31 @@ def _code_commit() -> str | None:
     return result.stdout.strip() or None
 
 
+def _content_sha256(path: Path) -> str | None:
+    """SHA-256 of a file, or of a folder's files and names; None when neither exists (the run
+    itself then reports the missing path)."""
+    if path.is_file():
+        return sha256_file(path)
+    if path.is_dir():
+        return _sha256_folder(path)
+    return None
+
+
+def detector_files_sha256(detect) -> dict:
+    """Content hashes of the files ``[detect]`` reads: the verifiers, the box correction and a
+    detections file or folder (``source`` other than ``stereo`` / ``labels``). The config text
+    records only their paths, so a file rewritten in place must change the fingerprint here."""
+    from vehrecon_jax.config import appearance_verifier_path, box_correction_path, verifier_path
+
+    files = {
+        "verifier": verifier_path(detect),
+        "appearance_verifier": appearance_verifier_path(detect),
+        "box_correction": box_correction_path(detect),
+        "detections": None if detect.source in ("stereo", "labels") else Path(detect.source),
+    }
+    return {name: _content_sha256(path) for name, path in files.items() if path is not None}
+
+
 @functools.cache
 def run_fingerprint(config) -> dict:
     """Components of the settings fingerprint of ``config`` (cached per process: workers of a
@@ -72,6 +98,7 @@ def run_fingerprint(config) -> dict:
         "seed": int(config.seed),
         "shape_model_sha256": sha256_file(shape_path) if shape_path.is_file() else None,
         "cnn_weights_sha256": _sha256_folder(Path(cnn_path)) if cnn_path else None,
+        "detector_files_sha256": detector_files_sha256(config.detect),
         "code_version": __version__,
         "code_commit": _code_commit(),
     }

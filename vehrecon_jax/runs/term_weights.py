@@ -76,6 +76,20 @@ class LearningSettings:
     def __post_init__(self):
         if self.rounds < 1 or self.per_kind < 1 or self.bootstrap < 0:
             raise InputError(None, "--rounds and --per-kind must be >= 1, --bootstrap >= 0")
+        # checked here, not after the sampler rounds (about 45 minutes) have run
+        if self.select_by not in SELECT_BY:
+            raise InputError(
+                None, f"--select-by must be one of {', '.join(SELECT_BY)}, got {self.select_by!r}"
+            )
+        if not self.candidates or not all(0 < a <= 1 for a in self.candidates):
+            raise InputError(None, f"--candidates must lie in (0, 1], got {self.candidates}")
+        if not self.max_loss_points >= 0:
+            raise InputError(None, f"the loss guard must be >= 0, got {self.max_loss_points}")
+
+    def cache_record(self) -> dict:
+        """The settings that shape a cached frame (the sampler's weights are in its config)."""
+        names = ("variant", "detector", "per_kind", "seed", "min_position_m", "min_heading_deg")
+        return {name: getattr(self, name) for name in names}
 
 
 def weight_field(term: str) -> str:
@@ -98,8 +112,11 @@ def scene_models(root: Path) -> dict[str, list[str]]:
         path = dataset.root / "vehicles" / f"{frame_id}.json"
         if not path.is_file():
             continue
-        records = json.loads(path.read_text()).get("vehicles", [])
-        models[frame_id] = [str(r.get("cad_model", "")) for r in records]
+        try:
+            records = json.loads(path.read_text()).get("vehicles", [])
+            models[frame_id] = [str(r.get("cad_model", "")) for r in records]
+        except (ValueError, AttributeError) as exc:
+            raise InputError(path, f"not a vehicles record of `vehrecon synth`: {exc}") from None
     return models
 
 
@@ -112,9 +129,17 @@ def check_split(root: Path, split_path: Path) -> None:
         raise InputError(
             split_path, f"not a split.json of experiments/cad_split.py: {exc}"
         ) from exc
+    from vehrecon_jax.data.kitti import KittiDataset
+
     models = scene_models(root)
     if not models:
         raise InputError(root, "no vehicles/<id>.json records: cannot check the split")
+    unrecorded = [f for f in KittiDataset(root).frame_ids() if f not in models]
+    if unrecorded:  # a frame that cannot be checked could show a held-out model
+        raise InputError(
+            Path(root) / "vehicles" / f"{unrecorded[0]}.json",
+            f"missing ({len(unrecorded)} frame(s) without a record): cannot check the split",
+        )
     for frame_id, names in models.items():
         clash = sorted(set(names) & held_out)
         if clash:
@@ -252,6 +277,55 @@ def _save_npz(path: Path, arrays: dict) -> None:
     atomic_write_bytes(path, buffer.getvalue())
 
 
+#: Each cache folder's record of what made its frames (:func:`check_cache_settings`).
+CACHE_RECORD = "settings.json"
+
+
+def cache_settings(settings: LearningSettings, config) -> dict:
+    """What a cache folder's frames depend on: the learning settings that shape a frame and the
+    run fingerprint of the config it was sampled with (its energy weights included), less the
+    code commit (a long run survives an unrelated commit; the package version stays in)."""
+    from vehrecon_jax.runs.fingerprint import run_fingerprint
+
+    components = dict(run_fingerprint(config))
+    components.pop("code_commit", None)
+    return {"settings": settings.cache_record(), "config": components}
+
+
+def check_cache_settings(folder: Path, settings: LearningSettings, config) -> None:
+    """With ``--resume``, refuses a cache folder whose frames were made with other settings (a
+    changed ``--per-kind``, CNN, config or the weights of an earlier round), naming what
+    differs; then records this run's settings in ``folder/settings.json``. A folder without a
+    record (made before records existed) is kept with a warning."""
+    from vehrecon_jax.data.atomic import atomic_write_text
+    from vehrecon_jax.runs.fingerprint import differences
+
+    record = json.loads(json.dumps(cache_settings(settings, config)))  # tuples as lists
+    path = folder / CACHE_RECORD
+    cached = any(folder.glob("*.npz"))
+    if settings.resume and cached:
+        if not path.is_file():
+            log.warning("%s has no %s: its frames are kept unchecked", folder, CACHE_RECORD)
+        else:
+            try:
+                previous = json.loads(path.read_text())
+            except ValueError as exc:
+                raise InputError(path, f"not a settings record: {exc}") from None
+            if previous != record:
+                changed = differences(
+                    previous.get("settings", {}), record["settings"]
+                ) + differences(previous.get("config", {}), record["config"])
+                raise InputError(
+                    folder,
+                    f"cached with other settings ({'; '.join(changed) or 'record differs'}): "
+                    "resume with the same settings, or write to another --out",
+                )
+    elif not settings.resume and cached:
+        for stale in folder.glob("*.npz"):  # redone below; never mixed with this run's frames
+            stale.unlink()
+    atomic_write_text(path, json.dumps(record, indent=1, sort_keys=True) + "\n")
+
+
 def run_round(
     settings: LearningSettings,
     config,
@@ -269,6 +343,7 @@ def run_round(
 
     folder = cache / (folder_name or f"round{round_index}")
     folder.mkdir(parents=True, exist_ok=True)
+    check_cache_settings(folder, settings, config)
     todo = [f for f in frames if not (settings.resume and (folder / f"{f.id}.npz").is_file())]
     arrays, failures = {}, {}
     if todo:
@@ -334,14 +409,15 @@ def pooled_problem(rounds: list[dict], min_position_m: float, min_heading_deg: f
 
 
 def interpolated(start, fitted, informative, alpha: float) -> np.ndarray:
-    """``(1 - alpha) start + alpha fitted``, the informative terms rescaled to mean 1 (the
-    others keep ``start``)."""
+    """``(1 - alpha) start + alpha fitted``, the informative terms rescaled to the total they
+    have in ``start`` (the ranking fixes only their ratios; for the paper's all-ones weights
+    this is mean 1), the others kept at ``start``; ``alpha = 0`` gives ``start`` itself."""
     start = np.asarray(start, dtype=np.float64)
     weights = (1 - alpha) * start + alpha * np.asarray(fitted, dtype=np.float64)
     informative = np.asarray(informative, dtype=bool)
-    total = weights[informative].sum()
-    if total > 0:
-        weights[informative] *= informative.sum() / total
+    total, start_total = weights[informative].sum(), start[informative].sum()
+    if total > 0 and start_total > 0:
+        weights[informative] *= start_total / total
     weights[~informative] = start[~informative]
     return weights
 
@@ -633,7 +709,8 @@ def learn_term_weights(
         )
     chosen = select_candidate(candidates, settings.max_loss_points, settings.select_by)
     alpha = chosen["alpha"]
-    selected = interpolated(start, fit.weights, fit.informative, alpha)
+    # exactly the weights the sampler was run with for the chosen candidate
+    selected = np.array([chosen["weights"][n] for n in names], dtype=np.float64)
     log.info("selected %s: %s", chosen["name"], chosen["weights"])
 
     draws = (
