@@ -65,3 +65,47 @@ def test_info_reports_files_it_cannot_read(tmp_path, capsys):
     assert "right image is 31x20, left 30x20" in out.out
     assert "missing P3" in out.out and "labels:" in out.out
     assert "1 of 1 frames have files that cannot be read" in out.err
+
+
+_PIN_PROBE = """
+import os, sys
+from vehrecon_jax import cli
+assert "numpy" not in sys.modules
+cli.main([])  # prints the help; the pin happens first
+import numpy  # noqa: F401  (loaded after the pin, so its BLAS reads the variables)
+print("|".join(os.environ.get(name, "-") for name in cli.BLAS_THREAD_VARIABLES))
+print(cli.pin_blas_threads())
+"""
+
+
+def _pin_probe(**env):
+    import os
+
+    clean = {k: v for k, v in os.environ.items() if k not in cli.BLAS_THREAD_VARIABLES}
+    result = subprocess.run(
+        [sys.executable, "-c", _PIN_PROBE],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={**clean, **env},
+    )
+    return result.stdout.strip().splitlines()[-2:]
+
+
+def test_cli_runs_blas_on_one_thread_as_dask_workers_do():
+    # Serial runs must sum like the workers (docs/distributed.md): one BLAS thread.
+    assert _pin_probe() == ["1|1|1", "False"]  # False: once NumPy is loaded it cannot act
+
+
+def test_cli_keeps_a_blas_thread_count_the_user_set():
+    assert _pin_probe(OPENBLAS_NUM_THREADS="2") == ["2|1|1", "False"]
+
+
+def test_blas_pin_is_a_no_op_once_numpy_is_loaded():
+    import os
+
+    import numpy  # noqa: F401
+
+    before = {name: os.environ.get(name) for name in cli.BLAS_THREAD_VARIABLES}
+    assert cli.pin_blas_threads() is False
+    assert {name: os.environ.get(name) for name in cli.BLAS_THREAD_VARIABLES} == before

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import re
 import sys
 
@@ -130,7 +131,31 @@ def configure_logging(verbose: bool) -> None:
         logging.getLogger(noisy).setLevel(logging.DEBUG if verbose else logging.WARNING)
 
 
+#: BLAS thread settings the command line pins to one thread unless the user set them.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS")
+
+
+def pin_blas_threads() -> bool:
+    """Runs NumPy's BLAS on one thread, as Dask runs its workers, so that outputs do not
+    depend on ``--workers``.
+
+    A multi-threaded BLAS splits some sums by thread, so their float rounding (and, seldom, a
+    box coordinate in the second decimal) depends on the thread count; Dask's nanny starts
+    every worker with the three variables at 1. Setting them here, before NumPy is imported,
+    gives a serial run the workers' sums. The host-side NumPy work (scene layout, detection) is
+    small matrices, so one thread costs nothing measurable; XLA's and OpenCV's threads are
+    not BLAS's and are unaffected. A variable the user set wins. Returns whether the setting
+    can take effect (False once NumPy is loaded, e.g. when ``main`` is called from Python).
+    """
+    if "numpy" in sys.modules:
+        return False
+    for name in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
+    return True
+
+
 def main(argv: list[str] | None = None) -> int:
+    pin_blas_threads()
     argv = list(sys.argv[1:] if argv is None else argv)
     command = _command_in(argv)
     parser = build_parser(command or ())
