@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from vehrecon_jax.render.rasterizer import Intrinsics, interpolate, project_points, rasterize
@@ -85,6 +85,7 @@ def test_slanted_plane_depth_and_perspective_correct_interpolation():
         max_size=3,
     )
 )
+@example(corners=[(0.0, 0.0, 2.0), (-0.75, 0.0, 2.0), (-0.75, 0.0, 2.0)])  # collinear: no area
 def test_coverage_matches_opencv_polygon_fill(corners):
     vertices = np.array(corners, dtype=np.float64)
     faces = np.array([[0, 1, 2]])
@@ -113,6 +114,9 @@ def test_coverage_matches_opencv_polygon_fill(corners):
     if e1[0] * e2[1] - e1[1] * e2[0] < 0:
         triangle = triangle[::-1].copy()  # counter-clockwise, as the image rectangle
     visible_area, _ = cv2.intersectConvexConvex(triangle, image)
+    # OpenCV returns the whole rectangle's area for a degenerate (collinear) triangle (seen:
+    # 3072 px^2 for corners on one line); the intersection is never larger than the triangle
+    visible_area = min(visible_area, 0.5 * abs(e1[0] * e2[1] - e1[1] * e2[0]))
     if visible_area > 30:
         assert ours.sum() > 0.5 * visible_area
 
