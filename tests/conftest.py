@@ -14,8 +14,19 @@ os.environ.setdefault("VEHRECON_COMPILE_CACHE", "off")
 SHARED = Path(os.environ.get("VEHRECON_SHARED", REPO / ".." / "shared")).resolve()
 SHARED_DATA = SHARED / "data"
 
+# "ci" (the default, what `make test` runs) draws the same examples on every run: a clean clone
+# has no example database, and a random draw that finds an oracle's corner case (it happened:
+# OpenCV's polygon intersection on a collinear triangle) would fail an unrelated change. "dev"
+# draws new examples each run, more of them: HYPOTHESIS_PROFILE=dev make test.
 settings.register_profile(
-    "ci", deadline=None, max_examples=40, suppress_health_check=[HealthCheck.too_slow]
+    "ci",
+    deadline=None,
+    max_examples=40,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+settings.register_profile(
+    "dev", deadline=None, max_examples=100, suppress_health_check=[HealthCheck.too_slow]
 )
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
