@@ -28,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import uuid
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -124,6 +125,9 @@ def reconstruct_frames_distributed(
     from dask.distributed import as_completed
 
     root, out = str(Path(root).resolve()), str(Path(out).resolve())
+    # a key of its own per run: the scheduler hands an existing key's result to a second
+    # client, so two runs of one frame on a shared cluster would share one task
+    run = uuid.uuid4().hex[:12]
     futures = [
         client.submit(
             reconstruct_frame_task,
@@ -132,7 +136,7 @@ def reconstruct_frames_distributed(
             config,
             out,
             pictures,
-            key=f"vehrecon-frame-{frame_id}",
+            key=f"vehrecon-frame-{frame_id}-{run}",
             pure=False,
             retries=0,
         )

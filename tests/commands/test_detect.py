@@ -67,3 +67,14 @@ def test_detect_runs_the_configured_verifiers(kitti_data, tmp_path):
         assert max(box_iou(d.box, reference) for d in found[name]) >= 0.7
         assert all(d.score < 1.0 for d in found[name])  # probabilities, not the plain 1
     assert len(found["verified"]) == 2 and len(found["appearance"]) == 1
+
+
+def test_labels_without_the_labels_source_is_refused(tmp_path, capsys):
+    # --labels is read only by --source labels: given with another source it was ignored
+    argv = ["detect", "--left", "l.png", "--right", "r.png", "--calib", "c.txt"]
+    argv += ["--out", str(tmp_path / "d.json"), "--labels", "gt.txt"]
+    assert main(argv) == 2
+    assert "--labels: only read with --source labels (the source is 'stereo')" in (
+        capsys.readouterr().err
+    )
+    assert not (tmp_path / "d.json").exists()

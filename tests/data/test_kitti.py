@@ -219,3 +219,13 @@ def test_dataset_stereo2015_calib_name_fallback(tmp_path):
     (tmp_path / "calib/000046.txt").write_text(f"P2: {p2}\nP3: {p3}\n")
     frame = kitti.KittiDataset(tmp_path).frame("000046_10")
     assert frame.load_calib().rig.baseline == pytest.approx(BASELINE_KITTI, abs=1e-3)
+
+
+def test_a_binary_file_in_place_of_labels_or_calib_is_named(tmp_path):
+    from vehrecon_jax.data.kitti import read_calib, read_labels
+
+    for name, reader in (("000000.txt", read_labels), ("calib.txt", read_calib)):
+        path = tmp_path / name
+        path.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00")
+        with pytest.raises(InputError, match=rf"{name.replace('.', '[.]')}: not a text file"):
+            reader(path)

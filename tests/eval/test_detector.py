@@ -122,3 +122,22 @@ def test_detections_the_appearance_verifier_rejected_are_not_detector_output(tmp
     path.write_text(json.dumps(document))
     (frame,) = run_detector_frames(pred, gt)
     np.testing.assert_allclose(frame.boxes, [EASY.bbox, HARD.bbox])
+
+
+def test_a_broken_frame_json_is_named(tmp_path):
+    from vehrecon_jax.data.kitti import write_labels
+    from vehrecon_jax.errors import InputError
+    from vehrecon_jax.eval.detector import run_detector_frames
+
+    gt = tmp_path / "gt"
+    (gt / "label_2").mkdir(parents=True)
+    write_labels(gt / "label_2" / "000000.txt", [EASY])
+    pred = tmp_path / "pred"
+    _run_json(pred, "000000", [EASY.bbox], [])
+    path = pred / "json" / "000000.json"
+    path.write_text("{not json")
+    with pytest.raises(InputError, match=r"000000\.json.*not a frame JSON"):
+        run_detector_frames(pred, gt)
+    path.write_text(json.dumps({"vehicles": [{"detection_score": 0.9}], "skipped_detections": []}))
+    with pytest.raises(InputError, match=r"000000\.json.*layout.*detection_box"):
+        run_detector_frames(pred, gt)

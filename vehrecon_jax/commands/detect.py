@@ -58,6 +58,8 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     config = load_config(args.config)
     source = args.source or config.detect.source
+    if args.labels is not None and source != "labels":
+        raise InputError("--labels", f"only read with --source labels (the source is {source!r})")
     left, right = read_stereo_pair(args.left, args.right)
     rig = read_calib(args.calib).rig
     image_shape = left.shape[:2]

@@ -301,7 +301,12 @@ def write_image(path: str | Path, image_rgb: np.ndarray) -> None:
 def _read_text(path: Path, allow_empty: bool = False) -> str:
     if not path.is_file():
         raise InputError(path, "file does not exist")
-    text = path.read_text(encoding="utf-8", errors="strict")
+    try:
+        text = path.read_text(encoding="utf-8", errors="strict")
+    except UnicodeDecodeError as exc:
+        raise InputError(
+            path, f"not a text file (not UTF-8: {exc.reason} at byte {exc.start})"
+        ) from None
     if not allow_empty and not text.strip():
         raise InputError(path, "file is empty")
     return text

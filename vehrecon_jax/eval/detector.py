@@ -29,6 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from vehrecon_jax.data.kitti import Label
+from vehrecon_jax.errors import InputError
 from vehrecon_jax.eval.detection import FrameObjects, box_overlap, evaluate_detection
 from vehrecon_jax.eval.difficulty import DIFFICULTIES, within_level
 from vehrecon_jax.eval.matching import match_by_iou
@@ -186,16 +187,22 @@ def run_detector_frames(
         if not path.is_file():
             out.append(DetectorFrame(np.zeros((0, 4)), np.zeros(0), labels))
             continue
-        document = json.loads(path.read_text())
-        boxes = [v["detection_box"] for v in document.get("vehicles", [])]
-        scores = [v["detection_score"] for v in document.get("vehicles", [])]
-        for skipped in document.get("skipped_detections", []):
-            if "box" not in skipped:
-                return None
-            if skipped.get("rejected", False):  # the appearance verifier's: not output
-                continue
-            boxes.append(skipped["box"])
-            scores.append(skipped["score"])
+        try:
+            document = json.loads(path.read_text(encoding="utf-8"))
+            boxes = [v["detection_box"] for v in document.get("vehicles", [])]
+            scores = [v["detection_score"] for v in document.get("vehicles", [])]
+            for skipped in document.get("skipped_detections", []):
+                if "box" not in skipped:
+                    return None
+                if skipped.get("rejected", False):  # the appearance verifier's: not output
+                    continue
+                boxes.append(skipped["box"])
+                scores.append(skipped["score"])
+        except (UnicodeDecodeError, ValueError) as exc:
+            raise InputError(path, f"not a frame JSON of `vehrecon reconstruct`: {exc}") from None
+        except (KeyError, TypeError, AttributeError) as exc:
+            problem = f"not the frame JSON layout of this version ({type(exc).__name__}: {exc})"
+            raise InputError(path, problem) from None
         out.append(
             DetectorFrame(
                 np.array(boxes, dtype=np.float64).reshape(-1, 4),

@@ -50,12 +50,24 @@ class BatchSummary:
     failures_path: Path
 
 
+def recorded_root(out: Path) -> str | None:
+    """The dataset root ``OUT/run.json`` says the folder was made from (None if unknown)."""
+    try:
+        return json.loads((out / "run.json").read_text()).get("root")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
 def record_settings(
-    out: Path, config: Config, resume: bool = False, allow_settings_change: bool = False
+    out: Path,
+    config: Config,
+    resume: bool = False,
+    allow_settings_change: bool = False,
+    root: str | None = None,
 ) -> str:
-    """Writes ``OUT/config.toml`` and ``OUT/run.json`` (the settings fingerprint); with
-    ``resume``, refuses a folder made with other settings unless ``allow_settings_change``.
-    Returns the fingerprint's id."""
+    """Writes ``OUT/config.toml`` and ``OUT/run.json`` (the settings fingerprint, and the
+    dataset ``root`` when given); with ``resume``, refuses a folder made with other settings
+    unless ``allow_settings_change``. Returns the fingerprint's id."""
     from vehrecon_jax.runs.fingerprint import differences, fingerprint_id, run_fingerprint
 
     components = run_fingerprint(config)
@@ -81,10 +93,10 @@ def record_settings(
             log.warning("%s was made with other settings (%s): its frames are redone", out, detail)
     header = f"# vehrecon run settings; fingerprint {fingerprint} (run.json lists what it covers)\n"
     atomic_write_text(out / "config.toml", header + dumps_toml(config))
-    atomic_write_text(
-        run_path,
-        json.dumps({"fingerprint": fingerprint, "components": components}, indent=2) + "\n",
-    )
+    record = {"fingerprint": fingerprint, "components": components}
+    if root is not None:
+        record["root"] = root
+    atomic_write_text(run_path, json.dumps(record, indent=2) + "\n")
     return fingerprint
 
 
@@ -146,7 +158,7 @@ def reconstruct_dataset(
       InputError: no frames, ``out`` a file, bad ``workers``, ``allow_settings_change`` without
         ``resume``, or (with ``resume``) a folder made with other settings.
     """
-    from vehrecon_jax.runs.manifest import frame_done
+    from vehrecon_jax.runs.manifest import check_frame_id, frame_done
 
     if workers is not None and workers < 1:
         raise InputError("--workers", f"must be at least 1, got {workers}")
@@ -156,11 +168,33 @@ def reconstruct_dataset(
     ids = list(frame_ids or dataset.frame_ids())
     if not ids:
         raise InputError(dataset.root, "no frames (image_2/*.png) to reconstruct")
+    # an id that cannot name output files (a stray "000001 (copy).png") is that frame's failure,
+    # recorded like any other, not the whole run's
+    unusable = {}
+    for frame_id in ids:
+        try:
+            check_frame_id(frame_id)
+        except ValueError as exc:
+            unusable[frame_id] = f"{dataset.root / 'image_2' / frame_id}.png: {exc}"
+            log.error("frame %s skipped: %s", frame_id, exc)
+    ids = [i for i in ids if i not in unusable]
     if out.exists() and not out.is_dir():
         raise InputError(out, "--out names an existing file; it must be a folder")
     out.mkdir(parents=True, exist_ok=True)
-    fingerprint = record_settings(out, config, resume, allow_settings_change)
-    todo = [i for i in ids if not (resume and frame_done(out, i, fingerprint)[0])]
+    # the frames' outputs are of one root: resuming from another would keep frames of it
+    root_text, redo = str(dataset.root.resolve()), False
+    before = recorded_root(out) if resume else None
+    if before not in (None, root_text):
+        if not allow_settings_change:
+            raise InputError(
+                out,
+                f"made from another --root ({before}, now {root_text}); resume from the same "
+                "root, write to another --out, or add --allow-settings-change to redo its frames",
+            )
+        log.warning("%s was made from %s: its frames are redone", out, before)
+        redo = True
+    fingerprint = record_settings(out, config, resume, allow_settings_change, root_text)
+    todo = [i for i in ids if redo or not (resume and frame_done(out, i, fingerprint)[0])]
     if len(todo) < len(ids):
         log.info("resuming: %d of %d frames already done", len(ids) - len(todo), len(ids))
     failures_path = out / "failures.json"
@@ -177,7 +211,9 @@ def reconstruct_dataset(
         atomic_write_text(failures_path, json.dumps(recorded, indent=2, sort_keys=True) + "\n")
 
     save_failures()
-    failures, done, vehicles, seconds = {}, 0, 0, 0.0
+    failures, done, vehicles, seconds = dict(unusable), 0, 0, 0.0
+    recorded.update(unusable)
+    save_failures()
     results = frame_results(dataset.root, todo, config, out, pictures, workers, scheduler)
     for result in tqdm(results, total=len(todo), desc="frames", unit="frame", disable=None):
         if not result["ok"]:
@@ -189,5 +225,9 @@ def reconstruct_dataset(
             seconds += result["seconds"]
             recorded.pop(result["frame"], None)
         save_failures()
-    failures = {frame_id: failures[frame_id] for frame_id in todo if frame_id in failures}
-    return BatchSummary(ids, done, len(ids) - len(todo), vehicles, seconds, failures, failures_path)
+    failures = {
+        frame_id: failures[frame_id] for frame_id in [*unusable, *todo] if frame_id in failures
+    }
+    return BatchSummary(
+        [*unusable, *ids], done, len(ids) - len(todo), vehicles, seconds, failures, failures_path
+    )
