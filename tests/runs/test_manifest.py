@@ -69,3 +69,16 @@ def test_unsafe_frame_ids_are_refused(bad):
 @pytest.mark.parametrize("good", ["000046_10", "frame-1", "a.b"])
 def test_kitti_like_ids_pass(good):
     assert check_frame_id(good) == good
+
+
+def test_a_run_asking_for_pictures_redoes_frames_done_without_them(tmp_path):
+    files = _frame(tmp_path, "0001")
+    write_manifest(tmp_path, "0001", files, "abc")
+    assert frame_done(tmp_path, "0001", "abc", pictures=True) == (False, "no pictures")
+    shots = [tmp_path / "pictures" / f"0001_{kind}.png" for kind in ("wireframes", "bev", "3d")]
+    for shot in shots:
+        shot.parent.mkdir(exist_ok=True)
+        shot.write_bytes(b"png")
+    write_manifest(tmp_path, "0001", files + shots, "abc")
+    assert frame_done(tmp_path, "0001", "abc", pictures=True) == (True, "")
+    assert frame_done(tmp_path, "0001", "abc") == (True, "")

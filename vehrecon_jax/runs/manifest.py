@@ -89,8 +89,11 @@ def write_manifest(out: Path, frame_id: str, files: Iterable[Path], fingerprint:
     return path
 
 
-def frame_done(out: Path, frame_id: str, fingerprint: str) -> tuple[bool, str]:
-    """Whether the frame is done for a run of ``fingerprint``, and why not."""
+def frame_done(
+    out: Path, frame_id: str, fingerprint: str, pictures: bool = False
+) -> tuple[bool, str]:
+    """Whether the frame is done for a run of ``fingerprint`` (and, with ``pictures``, has its
+    pictures ``pictures/<id>_<kind>.png``), and why not."""
     path = manifest_path(out, frame_id)
     if not path.is_file():
         return False, "no manifest"
@@ -101,6 +104,10 @@ def frame_done(out: Path, frame_id: str, fingerprint: str) -> tuple[bool, str]:
         return False, "unreadable manifest"
     if document.get("fingerprint") != fingerprint:
         return False, "made with other settings"
+    if pictures:
+        wanted = {f"pictures/{frame_id}_{kind}.png" for kind in PICTURE_KINDS}
+        if not wanted <= set(files):
+            return False, "no pictures"
     for relative, digest in files.items():
         target = Path(out) / relative
         if not target.is_file():
