@@ -194,9 +194,7 @@ def reconstruct_dataset(
         log.warning("%s was made from %s: its frames are redone", out, before)
         redo = True
     fingerprint = record_settings(out, config, resume, allow_settings_change, root_text)
-    todo = [
-        i for i in ids if redo or not (resume and frame_done(out, i, fingerprint, pictures)[0])
-    ]
+    todo = [i for i in ids if redo or not (resume and frame_done(out, i, fingerprint, pictures)[0])]
     if len(todo) < len(ids):
         log.info("resuming: %d of %d frames already done", len(ids) - len(todo), len(ids))
     failures_path = out / "failures.json"
