@@ -101,3 +101,30 @@ def test_resume_from_another_root_is_refused_unless_allowed(tmp_path, monkeypatc
     summary = reconstruct_dataset(roots[1], out, Config(), resume=True, allow_settings_change=True)
     assert summary.done == 1 and summary.skipped == 0
     assert ran == [("a", "000000"), ("b", "000000")]
+
+
+def test_frames_left_with_other_settings_are_named(tmp_path, monkeypatch, caplog):
+    """Redoing some frames with new settings leaves the others as they were: the run says so."""
+    import logging
+
+    from vehrecon_jax.runs import batch
+    from vehrecon_jax.runs.frames import frame_fingerprint
+    from vehrecon_jax.runs.manifest import write_manifest
+
+    (tmp_path / "image_2").mkdir()
+    for frame_id in ("000000", "000001"):
+        (tmp_path / "image_2" / f"{frame_id}.png").write_bytes(b"")
+
+    def fake_frames(root, todo, config, out, pictures, workers, scheduler):
+        for frame_id in todo:
+            write_manifest(out, frame_id, [], frame_fingerprint(config))
+            yield {"frame": frame_id, "ok": True, "vehicles": 0, "seconds": 0.0}
+
+    monkeypatch.setattr(batch, "frame_results", fake_frames)
+    out = tmp_path / "out"
+    reconstruct_dataset(tmp_path, out, Config())
+    other = dataclasses.replace(Config(), seed=3)
+    with caplog.at_level(logging.WARNING, logger="vehrecon_jax.runs.batch"):
+        reconstruct_dataset(tmp_path, out, other, frame_ids=["000001"])
+    (record,) = [r for r in caplog.records if "outside this run" in r.getMessage()]
+    assert "1 frame(s)" in record.getMessage() and "(000000)" in record.getMessage()

@@ -90,7 +90,11 @@ def record_settings(
                     f"made with other settings ({detail}); resume with the same settings, "
                     "write to another --out, or add --allow-settings-change to redo its frames",
                 )
-            log.warning("%s was made with other settings (%s): its frames are redone", out, detail)
+            log.warning(
+                "%s was made with other settings (%s): the frames of this run are redone",
+                out,
+                detail,
+            )
     header = f"# vehrecon run settings; fingerprint {fingerprint} (run.json lists what it covers)\n"
     atomic_write_text(out / "config.toml", header + dumps_toml(config))
     record = {"fingerprint": fingerprint, "components": components}
@@ -158,7 +162,7 @@ def reconstruct_dataset(
       InputError: no frames, ``out`` a file, bad ``workers``, ``allow_settings_change`` without
         ``resume``, or (with ``resume``) a folder made with other settings.
     """
-    from vehrecon_jax.runs.manifest import check_frame_id, frame_done
+    from vehrecon_jax.runs.manifest import check_frame_id, frame_done, frames_of_other_settings
 
     if workers is not None and workers < 1:
         raise InputError("--workers", f"must be at least 1, got {workers}")
@@ -197,6 +201,18 @@ def reconstruct_dataset(
     todo = [i for i in ids if redo or not (resume and frame_done(out, i, fingerprint, pictures)[0])]
     if len(todo) < len(ids):
         log.info("resuming: %d of %d frames already done", len(ids) - len(todo), len(ids))
+    # frames of the folder this run does not touch keep what made them: say so, since run.json
+    # now names this run's settings and `vehrecon evaluate` reads every label file
+    untouched = [f for f in frames_of_other_settings(out, fingerprint) if f not in set(ids)]
+    if untouched:
+        shown = ", ".join(untouched[:5]) + (", ..." if len(untouched) > 5 else "")
+        log.warning(
+            "%s: %d frame(s) outside this run were made with other settings and keep their "
+            "outputs (%s); OUT/manifest/<id>.json records each frame's fingerprint",
+            out,
+            len(untouched),
+            shown,
+        )
     failures_path = out / "failures.json"
     recorded = {}
     if failures_path.is_file():

@@ -58,6 +58,21 @@ def manifest_path(out: Path, frame_id: str) -> Path:
     return Path(out) / MANIFEST_FOLDER / f"{check_frame_id(frame_id)}.json"
 
 
+def frames_of_other_settings(out: Path, fingerprint: str) -> list[str]:
+    """Ids of the frames whose manifest in ``out`` records a fingerprint other than
+    ``fingerprint`` (unreadable manifests included), sorted."""
+    folder = Path(out) / MANIFEST_FOLDER
+    other = []
+    for path in sorted(folder.glob("*.json")) if folder.is_dir() else []:
+        try:
+            recorded = json.loads(path.read_text()).get("fingerprint")
+        except (OSError, ValueError, AttributeError):
+            recorded = None
+        if recorded != fingerprint:
+            other.append(path.stem)
+    return other
+
+
 def frame_files(out: Path, frame_id: str) -> list[Path]:
     """Every existing output file of a frame, by the outputs' naming pattern."""
     out = Path(out)
