@@ -42,3 +42,20 @@ def test_mode_follows_the_umask(tmp_path):
 def test_only_write_modes(tmp_path):
     with pytest.raises(ValueError, match="modes 'w' and 'wb'"), atomic_open(tmp_path / "x", "a"):
         pass
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="needs /proc (Linux)")
+def test_the_umask_is_read_without_changing_it(tmp_path, monkeypatch):
+    # setting and restoring the umask would give another thread's new file mode 0666
+    old = os.umask(0o027)
+    try:
+
+        def no_umask(mask):
+            raise AssertionError("os.umask called")
+
+        monkeypatch.setattr(os, "umask", no_umask)
+        atomic_write_text(tmp_path / "a.txt", "x")
+    finally:
+        monkeypatch.undo()
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "a.txt").stat().st_mode) == 0o640

@@ -37,6 +37,15 @@ def atomic_open(path: str | Path, mode: str = "w", **kwargs) -> Iterator[IO]:
 
 
 def _umask() -> int:
+    """The process umask. Read from ``/proc/self/status`` where there is one (Linux): setting
+    and restoring it, the only portable way, leaves a moment in which a file another thread
+    creates gets mode 0666."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
     mask = os.umask(0)
     os.umask(mask)
     return mask
