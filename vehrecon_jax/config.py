@@ -420,25 +420,23 @@ class DetectConfig:
         if not self.source:
             raise ValueError("source must not be empty")
         object.__setattr__(self, "label_types", tuple(self.label_types))
+        # NaN fails every comparison, so a rule set to it would silently drop every cluster
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if isinstance(value, float) and math.isnan(value):
+                off = " (inf turns it off)" if field.default == math.inf else ""
+                raise ValueError(f"{field.name} must be a number{off}, not NaN")
         if not 0 <= self.min_object_height_m < self.max_object_height_m:
             raise ValueError("need 0 <= min_object_height_m < max_object_height_m")
         if not 0 < self.min_length_m < self.max_length_m:
             raise ValueError("need 0 < min_length_m < max_length_m")
         _positive("bev_cell_m", self.bev_cell_m)
         _positive("max_depth_m", self.max_depth_m)
-        for name in ("structure_height_m", "mask_top_margin_m", "split_width_m"):
-            if math.isnan(getattr(self, name)):
-                raise ValueError(f"{name} must be a number (inf turns it off), not NaN")
         _positive("split_width_m", self.split_width_m)
         if self.mask_top_margin_m < 0:
             raise ValueError("mask_top_margin_m must be >= 0 (inf: no cap)")
         if not 0.0 <= self.structure_min_fraction <= 1.0:
             raise ValueError("structure_min_fraction must lie in [0, 1]")
-        # NaN fails every comparison, so a rule set to it would silently drop every cluster
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if isinstance(value, float) and math.isnan(value):
-                raise ValueError(f"{field.name} must be a number, not NaN")
         for name in ("max_width_m", "split_length_m", "max_box_height_m", "max_top_m"):
             _positive(name, getattr(self, name))
         for name in ("label_box_margin_m", "min_top_m", "min_box_height_px", "min_box_width_m"):

@@ -255,18 +255,17 @@ class Reconstructor:
         not reject (skipped for want of points, they still count as the detector's output, as
         in :meth:`detector_output`): returns (detections, stereo_obs, whether any kept box
         moved)."""
-        image_shape = layout.cloud.image_shape
-        detections = list(detections)
         unfitted = [i for i, reason in skipped if not reason.startswith(REJECTED_BY_VERIFIER)]
-        if unfitted:
-            corrected = stages.correct_boxes(
-                [detections[i] for i in unfitted], image_shape, self.config.detect
-            )
-            for index, detection in zip(unfitted, corrected, strict=True):
-                detections[index] = detection
-        moved = stages.correct_boxes([detections[i] for i in kept], image_shape, self.config.detect)
+        detections = list(detections)
+        moved = stages.correct_boxes(
+            [detections[i] for i in [*kept, *unfitted]],
+            layout.cloud.image_shape,
+            self.config.detect,
+        )
+        for index, detection in zip(unfitted, moved[len(kept) :], strict=True):
+            detections[index] = detection
         observations, changed = list(stereo_obs), False
-        for j, (index, detection) in enumerate(zip(kept, moved, strict=True)):
+        for j, (index, detection) in enumerate(zip(kept, moved[: len(kept)], strict=True)):
             if detection.box == detections[index].box:
                 continue
             changed = True

@@ -203,7 +203,8 @@ def reconstruct_dataset(
         log.info("resuming: %d of %d frames already done", len(ids) - len(todo), len(ids))
     # frames of the folder this run does not touch keep what made them: say so, since run.json
     # now names this run's settings and `vehrecon evaluate` reads every label file
-    untouched = [f for f in frames_of_other_settings(out, fingerprint) if f not in set(ids)]
+    in_run = set(ids)
+    untouched = [f for f in frames_of_other_settings(out, fingerprint) if f not in in_run]
     if untouched:
         shown = ", ".join(untouched[:5]) + (", ..." if len(untouched) > 5 else "")
         log.warning(
@@ -222,14 +223,13 @@ def reconstruct_dataset(
             recorded = {}
     # failures.json is the truth for the folder: a frame done (now or before) has no entry
     recorded = {k: v for k, v in recorded.items() if k not in ids or k in todo}
+    recorded.update(unusable)
 
     def save_failures():
         atomic_write_text(failures_path, json.dumps(recorded, indent=2, sort_keys=True) + "\n")
 
     save_failures()
     failures, done, vehicles, seconds = dict(unusable), 0, 0, 0.0
-    recorded.update(unusable)
-    save_failures()
     results = frame_results(dataset.root, todo, config, out, pictures, workers, scheduler)
     for result in tqdm(results, total=len(todo), desc="frames", unit="frame", disable=None):
         if not result["ok"]:
