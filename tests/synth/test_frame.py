@@ -153,3 +153,58 @@ def test_the_silhouette_check_detects_a_pose_error(rendered):
     coverage = frame.view_left.coverage[entry["instance"] - 1]
     assert ious[0] > 0.98 or not np.array_equal(coverage, mask)  # exact unless occluded
     assert ious[1] < ious[0] - 0.01
+
+
+def _rear_light_faces(frame):
+    """(F,) bool over the packed scene's faces: the vehicles' tail-light faces."""
+    from vehrecon_jax.synth.frame import light_faces_at_rear
+
+    packed = frame.packed
+    rear = np.zeros(len(packed.face_instance), dtype=bool)
+    for instance, vehicle in enumerate(frame.vehicles, start=1):
+        # A vehicle's faces are packed in its mesh's order.
+        rear[packed.face_instance == instance] = light_faces_at_rear(vehicle.model)
+    return rear
+
+
+def test_tail_lights_are_red_and_head_lights_clear_and_the_scene_is_otherwise_the_seeds():
+    from vehrecon_jax.render.scene import PART_LIGHT
+
+    small = dict(lidar=False, max_vehicles=3, width=400, height=150, focal=240.0, cx=199.5, cy=70.0)
+    real = make_frame(np.random.default_rng([5, 2]), LIBRARY, SynthConfig(**small))
+    legacy = make_frame(
+        np.random.default_rng([5, 2]), LIBRARY, SynthConfig(**small, light_layout="one_colour")
+    )
+    np.testing.assert_array_equal(real.view_left.instance, legacy.view_left.instance)
+    np.testing.assert_array_equal(real.view_left.depth, legacy.view_left.depth)
+    assert [v.placement for v in real.vehicles] == [v.placement for v in legacy.vehicles]
+    rear = _rear_light_faces(real)
+    for frame in (real, legacy):
+        packed = frame.packed
+        for instance in range(1, len(frame.vehicles) + 1):
+            lights = (packed.face_instance == instance) & (packed.face_part == PART_LIGHT)
+            head = packed.colour[packed.face_material[lights & ~rear]]
+            tail = packed.colour[packed.face_material[lights & rear]]
+            assert len(head) and len(tail)
+            if frame is real:
+                # Red: the red channel over 4x the green one; clear: channels within 20 %.
+                assert np.all(tail[:, 0] > 4 * tail[:, 1]), tail
+                assert np.all(head.min(axis=1) > 0.8 * head.max(axis=1)), head
+            else:  # one colour for all of a vehicle's lights
+                np.testing.assert_array_equal(tail, np.broadcast_to(head[0], tail.shape))
+                np.testing.assert_array_equal(head, np.broadcast_to(head[0], head.shape))
+    # And the pixels (seed [5, 2] shows both ends of some vehicle): tail lights render red.
+    view = real.view_left
+    visible = (view.part == PART_LIGHT) & (view.face >= 0)
+    rear_pixels = visible & rear[np.maximum(view.face, 0)]
+    head_pixels = visible & ~rear[np.maximum(view.face, 0)]
+    assert rear_pixels.sum() >= 5 and head_pixels.sum() >= 5
+    red = view.radiance[rear_pixels].mean(axis=0)
+    clear = view.radiance[head_pixels].mean(axis=0)
+    assert red[0] > 2 * red[1], red
+    assert clear[1] > 0.6 * clear[0], clear
+
+
+def test_light_layout_is_checked():
+    with pytest.raises(ValueError, match="light_layout"):
+        SynthConfig(light_layout="blue")

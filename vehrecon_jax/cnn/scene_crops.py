@@ -91,6 +91,8 @@ class SceneCropSettings:
         the same JPEG re-compression as the left view) and store each crop's relative-depth
         channel (:data:`DEPTH_KEY`). The right view draws from the frame's generator, so the
         frames differ from those rendered without it.
+      light_layout: :attr:`~vehrecon_jax.synth.frame.SynthConfig.light_layout` (crops made
+        before 2026-12-24 had ``"one_colour"``).
     """
 
     crop_size: int = 64
@@ -107,6 +109,7 @@ class SceneCropSettings:
     wireframe_sigma: float = 0.012
     randomise: bool = True
     depth_channel: bool = False
+    light_layout: str = "front_rear"
 
     def synth_config(self):
         from vehrecon_jax.synth.frame import SynthConfig
@@ -120,6 +123,7 @@ class SceneCropSettings:
             free_heading_probability=self.free_heading_probability,
             lidar=False,
             right_view=self.depth_channel,
+            light_layout=self.light_layout,
         )
 
 

@@ -62,6 +62,13 @@ def register(subparsers) -> None:
         "--no-randomise", action="store_true", help="the benchmark's look, no randomisation"
     )
     parser.add_argument(
+        "--light-layout",
+        choices=("front_rear", "one_colour"),
+        default="front_rear",
+        help="front_rear (default): clear head lights, red tail lights; one_colour: one colour "
+        "per vehicle, the renderer of the crops before 2026-12-24",
+    )
+    parser.add_argument(
         "--depth-channel",
         action="store_true",
         help="also render the right view, match it (the pipeline's SGBM) and store each crop's "
@@ -93,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
     settings = SceneCropSettings(
         crop_size=args.crop_size,
         randomise=not args.no_randomise,
+        light_layout=args.light_layout,
         depth_channel=args.depth_channel,
     )
     n_crops, n_shards, elapsed = render_scene_crops(

@@ -51,6 +51,13 @@ def register(subparsers) -> None:
     )
     parser.add_argument("--no-lidar", action="store_true", help="skip the velodyne sweep")
     parser.add_argument(
+        "--light-layout",
+        choices=("front_rear", "one_colour"),
+        default="front_rear",
+        help="front_rear (default): clear head lights, red tail lights; one_colour: one colour "
+        "per vehicle, the renderer of the tables before 2026-12-24 (same scenes otherwise)",
+    )
+    parser.add_argument(
         "--workers",
         type=int,
         default=1,
@@ -77,7 +84,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--min-vehicles/--max-vehicles", "need 1 <= min <= max <= 255")
     library = load_vehicle_library(args.cad)
     config = SynthConfig(
-        min_vehicles=args.min_vehicles, max_vehicles=args.max_vehicles, lidar=not args.no_lidar
+        min_vehicles=args.min_vehicles,
+        max_vehicles=args.max_vehicles,
+        lidar=not args.no_lidar,
+        light_layout=args.light_layout,
     )
     keypoints_of = None if args.no_keypoints else annotation_function(args.out / "cad_keypoints")
     training = make_folders(args.out)

@@ -52,6 +52,13 @@ PAINTS = (
 )
 
 
+#: The light layouts of :class:`SynthConfig`.
+LIGHT_LAYOUTS = ("front_rear", "one_colour")
+#: Albedo of clear (head) and red (tail) light lenses, before the look's brightness scale.
+HEAD_LIGHT_ALBEDO = (0.75, 0.72, 0.65)
+TAIL_LIGHT_ALBEDO = (0.55, 0.08, 0.05)
+
+
 @dataclasses.dataclass(frozen=True)
 class SynthConfig:
     width: int = 1242
@@ -73,6 +80,17 @@ class SynthConfig:
     right_view: bool = True  # False: left view only (training crops; no disparity, no LiDAR)
     free_heading_probability: float = 0.0  # layout.place_vehicles' free role (training only)
     max_along_m: float = 45.0  # farthest placement along the road
+    #: "front_rear": head lights clear, tail lights red, as on real cars (since 2026-12-24);
+    #: "one_colour": one colour per vehicle for all its lights, clear or red at even odds (the
+    #: renderer of every table before 2026-12-24). Both draw the same random numbers, so a seed
+    #: gives the same scene in both, and only the tail (or head) lights' colour differs.
+    light_layout: str = "front_rear"
+
+    def __post_init__(self):
+        if self.light_layout not in LIGHT_LAYOUTS:
+            raise ValueError(
+                f"SynthConfig.light_layout must be one of {LIGHT_LAYOUTS}, got {self.light_layout!r}"
+            )
 
     def calibration(self) -> Calibration:
         k = np.array([[self.focal, 0, self.cx], [0, self.focal, self.cy], [0, 0, 1.0]])
@@ -201,6 +219,18 @@ def camera_pose(rng: np.random.Generator, config: SynthConfig) -> tuple[GroundPl
     return plane, GroundFrame.from_plane(plane)
 
 
+def light_faces_at_rear(model) -> np.ndarray:
+    """(F,) bool: the model's light faces behind the middle of its length (tail lights).
+
+    x_V points forward (DESIGN.md, frame V), so a light face whose centroid lies at x below the
+    middle of the bounding box's length is at the back.
+    """
+    vertices = np.asarray(model.vertices, dtype=np.float64)
+    centroid_x = vertices[np.asarray(model.faces)][:, :, 0].mean(axis=1)
+    middle = 0.5 * (vertices[:, 0].min() + vertices[:, 0].max())
+    return (np.asarray(model.part) == PART_LIGHT) & (centroid_x < middle)
+
+
 def vehicle_vertices_in_camera(ground: GroundFrame, placement: Placement, vertices_v: np.ndarray):
     """V -> G -> C: ``X_C = R_GC (R_z(theta) X_V + (t, 0)) + o``."""
     c, s = np.cos(placement.heading), np.sin(placement.heading)
@@ -257,16 +287,24 @@ def make_frame(
         if look.random_paint_probability > 0 and rng.random() < look.random_paint_probability:
             paint = random_paint(rng)
         paint_mat = builder.material(Material(paint, 0.10, 0.06, 0.35, 25.0, 0.1))
-        light_colour = np.array((0.75, 0.72, 0.65) if rng.random() < 0.5 else (0.55, 0.08, 0.05))
-        light_colour = np.clip(light_colour * _draw(rng, look.light_albedo_scale), 0.0, 1.0)
-        light_mat = builder.material(
-            Material(
-                tuple(float(c) for c in light_colour),
-                0.1,
-                0.02,
-                0.5,
-                50.0,
+        # The coin is drawn in both layouts so that a seed's scenes do not depend on the layout.
+        one_colour = HEAD_LIGHT_ALBEDO if rng.random() < 0.5 else TAIL_LIGHT_ALBEDO
+        brightness = _draw(rng, look.light_albedo_scale)
+        if config.light_layout == "one_colour":
+            head_albedo = tail_albedo = one_colour
+        else:
+            head_albedo, tail_albedo = HEAD_LIGHT_ALBEDO, TAIL_LIGHT_ALBEDO
+        head_mat, tail_mat = (
+            builder.material(
+                Material(
+                    tuple(float(c) for c in np.clip(np.array(a) * brightness, 0.0, 1.0)),
+                    0.1,
+                    0.02,
+                    0.5,
+                    50.0,
+                )
             )
+            for a in (head_albedo, tail_albedo)
         )
         by_part = np.zeros(5, dtype=np.int32)
         by_part[[PART_NONE, PART_BODY, PART_WINDOW, PART_WHEEL, PART_LIGHT]] = (
@@ -274,8 +312,10 @@ def make_frame(
             paint_mat,
             glass,
             tyre,
-            light_mat,
+            head_mat,
         )
+        face_material = by_part[model.part]
+        face_material[light_faces_at_rear(model)] = tail_mat
         vertices_c = vehicle_vertices_in_camera(ground, placement, model.vertices)
         # X_V = R_z^T (X_G - t) = R_z^T R_GC^T X_C + R_z^T (-R_GC^T o - t)
         c, s = np.cos(placement.heading), np.sin(placement.heading)
@@ -286,7 +326,7 @@ def make_frame(
             Mesh(
                 vertices_c,
                 model.faces,
-                by_part[model.part],
+                face_material,
                 local=model.vertices,
                 local_frame=vehicle_frame,
                 part=model.part,
