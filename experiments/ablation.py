@@ -43,6 +43,7 @@ See ``experiments/README.md`` for the real benchmark (held-out CAD meshes).
 
 from __future__ import annotations
 
+# ruff: noqa: E402 (NumPy and the package load after BLAS is pinned)
 import argparse
 import csv
 import dataclasses
@@ -54,9 +55,14 @@ import time
 import tomllib
 from pathlib import Path
 
+# The reconstructions run in this process (cli.main), so BLAS is pinned here, before NumPy
+# loads, as the `vehrecon` command pins it: a serial ablation then sums as a --workers one does.
+from vehrecon_jax import cli  # imports nothing of NumPy
+
+cli.pin_blas_threads()
+
 import numpy as np
 
-from vehrecon_jax import cli
 from vehrecon_jax.config import VARIANTS, dumps_toml, energy_weights_overrides, load_config
 from vehrecon_jax.data.atomic import atomic_write_bytes, atomic_write_text
 from vehrecon_jax.energy.total import active_terms

@@ -89,7 +89,8 @@ class SynthConfig:
     def __post_init__(self):
         if self.light_layout not in LIGHT_LAYOUTS:
             raise ValueError(
-                f"SynthConfig.light_layout must be one of {LIGHT_LAYOUTS}, got {self.light_layout!r}"
+                f"SynthConfig.light_layout must be one of {LIGHT_LAYOUTS}, "
+                f"got {self.light_layout!r}"
             )
 
     def calibration(self) -> Calibration:
