@@ -65,3 +65,18 @@ def test_crops_of_an_unknown_type_are_not_scored_for_type():
     r = acc.result()
     assert r["n_crops"] == 3 and r["viewpoint_acc_22_5"] == 1.0
     assert (r["type_top1"], r["type_top2"]) == (0.5, 1.0)  # of the two typed crops
+
+
+def test_front_back_counts_errors_beyond_157_5_degrees_only():
+    acc = Accumulator()
+    n = 4
+    batch = {
+        "keypoints": np.full((n, 1, 2), 0.5),
+        "keypoint_visible": np.zeros((n, 1), bool),
+        "box_wh": np.full((n, 2), 40.0),
+        "viewpoint": np.deg2rad([0.0, 0.0, 350.0, 90.0]),
+        "type": np.zeros(n, int),
+    }
+    # errors 180, 157 (not beyond), 170 (across 0/360), 0 degrees
+    acc.add(np.zeros((n, 8, 8, 1)), np.deg2rad([180.0, 157.0, 160.0, 90.0]), np.ones((n, 1)), batch)
+    assert acc.result()["viewpoint_front_back"] == 0.5

@@ -208,3 +208,24 @@ def test_depth_channel_crops_and_training(tmp_path, meshes, capsys):
     args += ["--val-crops", str(tmp_path / "val"), "--depth-channel", "--input-size", "32"]
     assert main(args + ["--quiet"]) == 2
     assert "--depth-channel" in capsys.readouterr().err
+
+
+def test_eval_cnn_on_scene_crop_folders(tmp_path, capsys):
+    from tests.commands.test_eval_cnn import _tiny_weights
+
+    out = tmp_path / "tmpl"
+    assert main(["scene-crops", "--templates", "5", "--out", str(out)] + COMMON) == 0
+    n = len(load_shards(out)["images"])
+    figures_path = tmp_path / "figures.json"
+    args = ["eval-cnn", "--weights", str(_tiny_weights(tmp_path)), "--json", str(figures_path)]
+    assert main(args + ["--crops", str(out), "--quiet"]) == 0
+    figures = json.loads(figures_path.read_text())["folders"][str(out)]
+    assert figures["n_crops"] == n and figures["light_layout"] == "front_rear"
+    assert figures["viewpoint_acc_22_5"] + figures["viewpoint_front_back"] <= 1.0
+    capsys.readouterr()
+    # crops of another size than the network's input: the folder is named
+    other = tmp_path / "big"
+    big = [a if a != "32" else "48" for a in COMMON]
+    assert main(["scene-crops", "--templates", "5", "--out", str(other)] + big) == 0
+    assert main(args + ["--crops", str(other), "--quiet"]) == 2
+    assert str(other) in capsys.readouterr().err

@@ -6,6 +6,8 @@
   anisotropic resizing of the crop does not bias the figure).
 - ``viewpoint_acc_22_5`` / ``viewpoint_acc_45``: fraction of crops whose most likely viewpoint
   (centre of the most probable fine bin) is within 22.5 / 45 degrees of the true azimuth.
+- ``viewpoint_front_back``: fraction of crops whose most likely viewpoint is more than 157.5
+  degrees from the true azimuth (front and back confused).
 - ``type_top1/2/3``: the true type is among the 1/2/3 most probable types (over the crops of a
   known type; type -1, a type the network lacks, is not scored).
 - ``n_crops``: number of crops evaluated.
@@ -50,7 +52,7 @@ class Accumulator:
 
     def __init__(self):
         self.pck_correct = self.pck_total = 0
-        self.vp22 = self.vp45 = 0
+        self.vp22 = self.vp45 = self.front_back = 0
         self.top = [0, 0, 0]
         self.n = self.n_typed = 0
 
@@ -63,6 +65,7 @@ class Accumulator:
         err = angular_error(viewpoint_mode, batch["viewpoint"])
         self.vp22 += int(np.sum(err <= np.deg2rad(22.5)))
         self.vp45 += int(np.sum(err <= np.deg2rad(45.0)))
+        self.front_back += int(np.sum(err > np.deg2rad(157.5)))
         typed = np.asarray(batch["type"]) >= 0  # -1: a type the network lacks, not scored
         for k in range(3):
             hits = topk_hits(np.asarray(type_probs)[typed], np.asarray(batch["type"])[typed], k + 1)
@@ -76,6 +79,7 @@ class Accumulator:
             "keypoint_pck_0_1": self.pck_correct / max(self.pck_total, 1),
             "viewpoint_acc_22_5": self.vp22 / n,
             "viewpoint_acc_45": self.vp45 / n,
+            "viewpoint_front_back": self.front_back / n,
             "type_top1": self.top[0] / n_typed,
             "type_top2": self.top[1] / n_typed,
             "type_top3": self.top[2] / n_typed,

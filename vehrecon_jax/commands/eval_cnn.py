@@ -13,6 +13,11 @@ seconds per mesh, cached as JSON in ``--registrations``, the cache layout of ``v
 and the registered vehicle is rendered exactly as the training crops are (the topology surface
 with its parts, not the CAD triangles), so the figures measure how the network generalises to
 unseen vehicle *shapes*. Types are matched by name to the weights' types.
+
+``--crops DIR [DIR ...]`` renders nothing and evaluates the weights on scene-crop folders
+written by ``vehrecon scene-crops`` (e.g. the validation crops of a training run, or crops of
+another renderer setting): one entry of figures per folder, keyed by the folder, in ``--json``.
+The folders' type list must be the weights' (the shape model they were rendered with).
 """
 
 from __future__ import annotations
@@ -41,6 +46,12 @@ def register(subparsers) -> None:
     parser.add_argument("--seed", type=int, default=10_000, help="rendering seed")
     parser.add_argument("--cad", type=Path, help="render crops of the CAD meshes in this folder")
     parser.add_argument(
+        "--crops",
+        type=Path,
+        nargs="+",
+        help="evaluate on these scene-crop folders (vehrecon scene-crops) instead of rendering",
+    )
+    parser.add_argument(
         "--registrations",
         type=Path,
         help="cache folder of the CAD registrations (default: cad_keypoints/ beside --json)",
@@ -64,6 +75,28 @@ def evaluate_predictor(predictor, data: dict, batch_size: int) -> dict:
     return acc.result()
 
 
+def evaluate_crop_folder(predictor, folder: Path, batch_size: int) -> dict:
+    """Figures of the predictor on one ``vehrecon scene-crops`` folder (all its crops)."""
+    from vehrecon_jax.cnn.scene_crops import TRAINING_KEYS, load_shards, read_manifest
+
+    arrays = load_shards(folder)  # names the folder when it is no crop folder
+    types = tuple(read_manifest(folder).get("type_names", ()))
+    if predictor.type_names and types != tuple(predictor.type_names):
+        raise InputError(
+            folder / "manifest.json",
+            f"crop types {types} differ from the weights' {tuple(predictor.type_names)}",
+        )
+    if arrays["images"].shape[1] != predictor.input_size:
+        raise InputError(
+            folder,
+            f"crops are {arrays['images'].shape[1]} px, the network's input "
+            f"{predictor.input_size}",
+        )
+    figures = evaluate_predictor(predictor, {k: arrays[k] for k in TRAINING_KEYS}, batch_size)
+    figures["light_layout"] = read_manifest(folder).get("settings", {}).get("light_layout")
+    return figures
+
+
 def run(args: argparse.Namespace) -> int:
     from vehrecon_jax.cnn.infer import CNNPredictor
     from vehrecon_jax.cnn.training_data import (
@@ -81,6 +114,18 @@ def run(args: argparse.Namespace) -> int:
             "takes a depth channel, which the crop renderer has no stereo for: evaluate it on "
             "scenes (experiments/cnn_on_scenes.py)",
         )
+    if args.crops is not None:
+        if args.cad is not None:
+            raise InputError("--crops", "give either --crops or --cad")
+        figures = {
+            str(folder): evaluate_crop_folder(predictor, folder, args.batch_size)
+            for folder in args.crops
+        }
+        figures = {"weights": str(args.weights), "folders": figures}
+        text = json.dumps(figures, indent=2, sort_keys=True)
+        print(text)
+        atomic_write_text(args.json, text + "\n")
+        return 0
     cfg = predictor.meta.get("cnn_config", {})
     n_val = args.n_val if args.n_val is not None else int(cfg.get("n_val", 300))
     if n_val <= 0:
