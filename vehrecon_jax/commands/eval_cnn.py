@@ -89,8 +89,7 @@ def evaluate_crop_folder(predictor, folder: Path, batch_size: int) -> dict:
     if arrays["images"].shape[1] != predictor.input_size:
         raise InputError(
             folder,
-            f"crops are {arrays['images'].shape[1]} px, the network's input "
-            f"{predictor.input_size}",
+            f"crops are {arrays['images'].shape[1]} px, the network's input {predictor.input_size}",
         )
     figures = evaluate_predictor(predictor, {k: arrays[k] for k in TRAINING_KEYS}, batch_size)
     figures["light_layout"] = read_manifest(folder).get("settings", {}).get("light_layout")
