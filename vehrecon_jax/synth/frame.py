@@ -223,8 +223,8 @@ def camera_pose(rng: np.random.Generator, config: SynthConfig) -> tuple[GroundPl
 def light_faces_at_rear(model) -> np.ndarray:
     """(F,) bool: the model's light faces behind the middle of its length (tail lights).
 
-    x_V points forward (DESIGN.md, frame V), so a light face whose centroid lies at x below the
-    middle of the bounding box's length is at the back.
+    x_V points forward (docs/conventions.md, frame V), so a light face whose centroid lies at x
+    below the middle of the bounding box's length is at the back.
     """
     vertices = np.asarray(model.vertices, dtype=np.float64)
     centroid_x = vertices[np.asarray(model.faces)][:, :, 0].mean(axis=1)
