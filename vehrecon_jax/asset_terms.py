@@ -62,6 +62,11 @@ ASSETS = {
         "cnn_narrow_scene_templates.md",
         "default CNN (scenes of CAD meshes and templates)",
     ),
+    "cnn_narrow_scene_lights": AssetTerms(
+        NON_COMMERCIAL,
+        "cnn_narrow_scene_lights.md",
+        "CNN for scenes with red tail lights (opt-in, with --light-layout front_rear)",
+    ),
 }
 
 #: Report files written beside an asset by the command that made it (same terms as the asset).

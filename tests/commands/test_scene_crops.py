@@ -220,7 +220,7 @@ def test_eval_cnn_on_scene_crop_folders(tmp_path, capsys):
     args = ["eval-cnn", "--weights", str(_tiny_weights(tmp_path)), "--json", str(figures_path)]
     assert main(args + ["--crops", str(out), "--quiet"]) == 0
     figures = json.loads(figures_path.read_text())["folders"][str(out)]
-    assert figures["n_crops"] == n and figures["light_layout"] == "front_rear"
+    assert figures["n_crops"] == n and figures["light_layout"] == "one_colour"
     assert figures["viewpoint_acc_22_5"] + figures["viewpoint_front_back"] <= 1.0
     capsys.readouterr()
     # crops of another size than the network's input: the folder is named

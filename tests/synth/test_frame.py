@@ -171,10 +171,10 @@ def test_tail_lights_are_red_and_head_lights_clear_and_the_scene_is_otherwise_th
     from vehrecon_jax.render.scene import PART_LIGHT
 
     small = dict(lidar=False, max_vehicles=3, width=400, height=150, focal=240.0, cx=199.5, cy=70.0)
-    real = make_frame(np.random.default_rng([5, 2]), LIBRARY, SynthConfig(**small))
-    legacy = make_frame(
-        np.random.default_rng([5, 2]), LIBRARY, SynthConfig(**small, light_layout="one_colour")
+    real = make_frame(
+        np.random.default_rng([5, 2]), LIBRARY, SynthConfig(**small, light_layout="front_rear")
     )
+    legacy = make_frame(np.random.default_rng([5, 2]), LIBRARY, SynthConfig(**small))
     np.testing.assert_array_equal(real.view_left.instance, legacy.view_left.instance)
     np.testing.assert_array_equal(real.view_left.depth, legacy.view_left.depth)
     assert [v.placement for v in real.vehicles] == [v.placement for v in legacy.vehicles]

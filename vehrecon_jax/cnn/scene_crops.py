@@ -91,8 +91,8 @@ class SceneCropSettings:
         the same JPEG re-compression as the left view) and store each crop's relative-depth
         channel (:data:`DEPTH_KEY`). The right view draws from the frame's generator, so the
         frames differ from those rendered without it.
-      light_layout: :attr:`~vehrecon_jax.synth.frame.SynthConfig.light_layout` (crops made
-        before 2026-12-24 had ``"one_colour"``).
+      light_layout: :attr:`~vehrecon_jax.synth.frame.SynthConfig.light_layout` (the shipped
+        CNN's crops had ``"one_colour"``, the default).
     """
 
     crop_size: int = 64
@@ -109,7 +109,7 @@ class SceneCropSettings:
     wireframe_sigma: float = 0.012
     randomise: bool = True
     depth_channel: bool = False
-    light_layout: str = "front_rear"
+    light_layout: str = "one_colour"
 
     def synth_config(self):
         from vehrecon_jax.synth.frame import SynthConfig

@@ -64,9 +64,9 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--light-layout",
         choices=("front_rear", "one_colour"),
-        default="front_rear",
-        help="front_rear (default): clear head lights, red tail lights; one_colour: one colour "
-        "per vehicle, the renderer of the crops before 2026-12-24",
+        default="one_colour",
+        help="one_colour (default): one colour for all of a vehicle's lights, the renderer of "
+        "the shipped CNN's crops; front_rear: clear head lights, red tail lights",
     )
     parser.add_argument(
         "--depth-channel",

@@ -53,9 +53,10 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--light-layout",
         choices=("front_rear", "one_colour"),
-        default="front_rear",
-        help="front_rear (default): clear head lights, red tail lights; one_colour: one colour "
-        "per vehicle, the renderer of the tables before 2026-12-24 (same scenes otherwise)",
+        default="one_colour",
+        help="one_colour (default): one colour for all of a vehicle's lights, clear or red, the "
+        "renderer of every table; front_rear: clear head lights, red tail lights, as on real "
+        "cars (same scenes otherwise)",
     )
     parser.add_argument(
         "--workers",

@@ -80,11 +80,13 @@ class SynthConfig:
     right_view: bool = True  # False: left view only (training crops; no disparity, no LiDAR)
     free_heading_probability: float = 0.0  # layout.place_vehicles' free role (training only)
     max_along_m: float = 45.0  # farthest placement along the road
-    #: "front_rear": head lights clear, tail lights red, as on real cars (since 2026-12-24);
-    #: "one_colour": one colour per vehicle for all its lights, clear or red at even odds (the
-    #: renderer of every table before 2026-12-24). Both draw the same random numbers, so a seed
-    #: gives the same scene in both, and only the tail (or head) lights' colour differs.
-    light_layout: str = "front_rear"
+    #: "one_colour" (default): one colour per vehicle for all its lights, clear or red at even
+    #: odds (the renderer of every table and of the shipped CNN's crops); "front_rear": head
+    #: lights clear, tail lights red, as on real cars (opt-in since 2026-12-24; docs/results.md
+    #: Part 0k: not the default because a CNN fine-tuned on it did not yet beat the shipped one
+    #: where it counts). Both draw the same random numbers, so a seed gives the same scene in
+    #: both, and only the tail (or head) lights' colour differs.
+    light_layout: str = "one_colour"
 
     def __post_init__(self):
         if self.light_layout not in LIGHT_LAYOUTS:
