@@ -75,7 +75,12 @@ def register(subparsers) -> None:
     )
     parser.add_argument("--n-train", type=int, help="rendered training crops")
     parser.add_argument("--n-val", type=int, help="rendered validation crops")
-    parser.add_argument("--time-limit-min", type=float, help="stop after this many minutes")
+    parser.add_argument(
+        "--time-limit-min",
+        type=float,
+        help="stop before an epoch once the run's training time, summed over its resumes, "
+        "passes this many minutes (a resumed run needs a limit above the time already spent)",
+    )
     parser.add_argument(
         "--init-vgg19",
         type=Path,
