@@ -64,3 +64,19 @@ def test_vehicle_table_has_a_row_per_matched_vehicle():
     rows = [line for line in table.splitlines() if line.startswith("| 00")]
     assert rows[0] == "| 000000 | 1 | sedan | compact | 12.3 | 0.23 | 3.2 | 2.5 |"
     assert rows[1] == "| 000001 | 0 | - | - | 20.0 | 1.00 | 179.0 | nan |"
+
+
+def test_demo_scenes_with_red_tail_lights_are_the_same_scenes(tmp_path):
+    import json
+
+    default = make_demo_dataset(tmp_path / "a", frames=1, seed=3, min_vehicles=2, max_vehicles=2)
+    red = make_demo_dataset(
+        tmp_path / "b", frames=1, seed=3, min_vehicles=2, max_vehicles=2, light_layout="front_rear"
+    )
+    assert (default / "label_2" / "000000.txt").read_text() == (
+        red / "label_2" / "000000.txt"
+    ).read_text()
+    assert (default / "image_2" / "000000.png").read_bytes() != (
+        red / "image_2" / "000000.png"
+    ).read_bytes()
+    assert json.loads((tmp_path / "b" / "synth.json").read_text())["light_layout"] == "front_rear"

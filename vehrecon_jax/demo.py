@@ -34,15 +34,23 @@ def template_vehicle_library(seed: int = DEMO_VEHICLE_SEED):
 
 
 def make_demo_dataset(
-    out: str | Path, frames: int = 3, seed: int = 0, min_vehicles: int = 2, max_vehicles: int = 4
+    out: str | Path,
+    frames: int = 3,
+    seed: int = 0,
+    min_vehicles: int = 2,
+    max_vehicles: int = 4,
+    light_layout: str = "one_colour",
 ) -> Path:
-    """Renders ``frames`` KITTI-layout frames of template vehicles into ``out/training``."""
+    """Renders ``frames`` KITTI-layout frames of template vehicles into ``out/training``
+    (``light_layout``: :attr:`~vehrecon_jax.synth.frame.SynthConfig.light_layout`)."""
     from vehrecon_jax.synth.frame import SynthConfig
     from vehrecon_jax.synth.frame_job import FrameJob
     from vehrecon_jax.synth.vehicles import template_keypoints
     from vehrecon_jax.synth.writer import make_folders
 
-    config = SynthConfig(min_vehicles=min_vehicles, max_vehicles=max_vehicles, lidar=True)
+    config = SynthConfig(
+        min_vehicles=min_vehicles, max_vehicles=max_vehicles, lidar=True, light_layout=light_layout
+    )
     training = make_folders(Path(out))
     # a template vehicle's mesh vertices are its keypoints: exact ground-truth keypoints
     job = FrameJob(template_vehicle_library(), config, training, seed, template_keypoints)
@@ -56,6 +64,7 @@ def make_demo_dataset(
                 "frames": frames,
                 "seed": seed,
                 "vehicles": f"template_exemplars(seed={DEMO_VEHICLE_SEED})",
+                "light_layout": light_layout,
             },
             indent=1,
         ),
@@ -71,7 +80,9 @@ def demo_config(config=None):
     return config or load_config()
 
 
-def run_demo(out: str | Path, frames: int = 3, seed: int = 0, config=None) -> dict:
+def run_demo(
+    out: str | Path, frames: int = 3, seed: int = 0, config=None, light_layout: str = "one_colour"
+) -> dict:
     """Renders the embedded scenes, reconstructs them, evaluates and draws; returns the metrics.
 
     Writes ``out/scenes/training/...`` (KITTI layout with ground truth),
@@ -86,7 +97,7 @@ def run_demo(out: str | Path, frames: int = 3, seed: int = 0, config=None) -> di
     out = Path(out)
     config = demo_config(config)
     started = time.perf_counter()
-    root = make_demo_dataset(out / "scenes", frames=frames, seed=seed)
+    root = make_demo_dataset(out / "scenes", frames=frames, seed=seed, light_layout=light_layout)
     log.info("rendered %d frames in %.1f s", frames, time.perf_counter() - started)
     reconstructor = reconstructor_for(config)
     prediction = out / "reconstruction"

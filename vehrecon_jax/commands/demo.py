@@ -24,6 +24,13 @@ def register(subparsers) -> None:
         type=Path,
         help="TOML config (default: the package default, Full+refine with the shipped CNN)",
     )
+    parser.add_argument(
+        "--light-layout",
+        choices=("one_colour", "front_rear"),
+        default="one_colour",
+        help="one_colour (default): one colour for all of a vehicle's lights; front_rear: clear "
+        "head lights, red tail lights (docs/results.md Part 0k)",
+    )
     parser.set_defaults(run=run)
 
 
@@ -32,5 +39,7 @@ def run(args: argparse.Namespace) -> int:
     from vehrecon_jax.demo import run_demo
 
     config = load_config(args.config) if args.config else None
-    run_demo(args.out, frames=args.frames, seed=args.seed, config=config)
+    run_demo(
+        args.out, frames=args.frames, seed=args.seed, config=config, light_layout=args.light_layout
+    )
     return 0
