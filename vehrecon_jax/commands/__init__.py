@@ -46,6 +46,22 @@ SUMMARIES = {
 }
 
 
+def add_light_layout_argument(parser) -> None:
+    """``--light-layout`` (:attr:`vehrecon_jax.synth.frame.SynthConfig.light_layout`) for the
+    commands that render scenes."""
+    from vehrecon_jax.synth import LIGHT_LAYOUTS
+
+    parser.add_argument(
+        "--light-layout",
+        choices=LIGHT_LAYOUTS,
+        default=LIGHT_LAYOUTS[0],
+        help="one_colour (default): all of a vehicle's lights one colour, clear or red, the "
+        "renderer of every table and of the shipped CNN's crops; front_rear: clear head "
+        "lights, red tail lights, as on real cars (same scenes otherwise; docs/results.md "
+        "Part 0k)",
+    )
+
+
 def output_file(*suffixes: str):
     """An argparse ``type=`` for an output file that must end with one of ``suffixes``
     (case-insensitive): a wrong suffix is a usage error, not a file of one format under

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from vehrecon_jax.commands import SUMMARIES
+from vehrecon_jax.commands import SUMMARIES, add_light_layout_argument
 
 
 def register(subparsers) -> None:
@@ -24,13 +24,7 @@ def register(subparsers) -> None:
         type=Path,
         help="TOML config (default: the package default, Full+refine with the shipped CNN)",
     )
-    parser.add_argument(
-        "--light-layout",
-        choices=("one_colour", "front_rear"),
-        default="one_colour",
-        help="one_colour (default): one colour for all of a vehicle's lights; front_rear: clear "
-        "head lights, red tail lights (docs/results.md Part 0k)",
-    )
+    add_light_layout_argument(parser)
     parser.set_defaults(run=run)
 
 

@@ -80,7 +80,8 @@ def evaluate_crop_folder(predictor, folder: Path, batch_size: int) -> dict:
     from vehrecon_jax.cnn.scene_crops import TRAINING_KEYS, load_shards, read_manifest
 
     arrays = load_shards(folder)  # names the folder when it is no crop folder
-    types = tuple(read_manifest(folder).get("type_names", ()))
+    manifest = read_manifest(folder)
+    types = tuple(manifest.get("type_names", ()))
     if predictor.type_names and types != tuple(predictor.type_names):
         raise InputError(
             folder / "manifest.json",
@@ -92,7 +93,7 @@ def evaluate_crop_folder(predictor, folder: Path, batch_size: int) -> dict:
             f"crops are {arrays['images'].shape[1]} px, the network's input {predictor.input_size}",
         )
     figures = evaluate_predictor(predictor, {k: arrays[k] for k in TRAINING_KEYS}, batch_size)
-    figures["light_layout"] = read_manifest(folder).get("settings", {}).get("light_layout")
+    figures["light_layout"] = manifest.get("settings", {}).get("light_layout")
     return figures
 
 

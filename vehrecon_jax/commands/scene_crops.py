@@ -26,7 +26,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from vehrecon_jax.commands import SUMMARIES
+from vehrecon_jax.commands import SUMMARIES, add_light_layout_argument
 
 
 def register(subparsers) -> None:
@@ -61,13 +61,7 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--no-randomise", action="store_true", help="the benchmark's look, no randomisation"
     )
-    parser.add_argument(
-        "--light-layout",
-        choices=("front_rear", "one_colour"),
-        default="one_colour",
-        help="one_colour (default): one colour for all of a vehicle's lights, the renderer of "
-        "the shipped CNN's crops; front_rear: clear head lights, red tail lights",
-    )
+    add_light_layout_argument(parser)
     parser.add_argument(
         "--depth-channel",
         action="store_true",

@@ -15,7 +15,7 @@ import logging
 import time
 from pathlib import Path
 
-from vehrecon_jax.commands import SUMMARIES
+from vehrecon_jax.commands import SUMMARIES, add_light_layout_argument
 from vehrecon_jax.data.atomic import atomic_write_text
 from vehrecon_jax.errors import InputError
 from vehrecon_jax.synth.frame_job import FrameJob
@@ -50,14 +50,7 @@ def register(subparsers) -> None:
         "--max-vehicles", type=int, default=8, help="most vehicles placed in a frame"
     )
     parser.add_argument("--no-lidar", action="store_true", help="skip the velodyne sweep")
-    parser.add_argument(
-        "--light-layout",
-        choices=("front_rear", "one_colour"),
-        default="one_colour",
-        help="one_colour (default): one colour for all of a vehicle's lights, clear or red, the "
-        "renderer of every table; front_rear: clear head lights, red tail lights, as on real "
-        "cars (same scenes otherwise)",
-    )
+    add_light_layout_argument(parser)
     parser.add_argument(
         "--workers",
         type=int,

@@ -33,6 +33,7 @@ from vehrecon_jax.render.scene import (
     render_view,
 )
 from vehrecon_jax.render.sensor import expose
+from vehrecon_jax.synth import LIGHT_LAYOUTS
 from vehrecon_jax.synth.background import MeshBuilder, build_background
 from vehrecon_jax.synth.layout import Placement, Street, place_vehicles, sample_street
 from vehrecon_jax.synth.lidar import simulate_sweep, velo_to_cam_matrix
@@ -52,8 +53,6 @@ PAINTS = (
 )
 
 
-#: The light layouts of :class:`SynthConfig`.
-LIGHT_LAYOUTS = ("front_rear", "one_colour")
 #: Albedo of clear (head) and red (tail) light lenses, before the look's brightness scale.
 HEAD_LIGHT_ALBEDO = (0.75, 0.72, 0.65)
 TAIL_LIGHT_ALBEDO = (0.55, 0.08, 0.05)
