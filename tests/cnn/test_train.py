@@ -56,6 +56,21 @@ def test_fit_checkpoints_and_resumes(tmp_path, trainer):
         assert 0.0 <= history[-1][key] <= 1.0
 
 
+def test_a_resumed_run_is_the_uninterrupted_run(tmp_path, trainer):
+    """Stopping after epoch 1 and resuming gives the weights, history and figures of a run that
+    never stopped: the data order, augmentation key, optimiser state and schedule survive."""
+    train, val = random_batch(12, seed=5), random_batch(4, seed=6)
+    whole = fit(trainer, train, val, tmp_path / "whole", {}, epochs=3, progress=False)
+    fit(trainer, train, val, tmp_path / "parts", {}, epochs=1, progress=False)
+    parts = fit(trainer, train, val, tmp_path / "parts", {}, epochs=3, progress=False)
+    _, a, _ = load_weights(tmp_path / "whole")
+    _, b, _ = load_weights(tmp_path / "parts")
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_array_equal(x, y)
+    for h, g in zip(whole["history"], parts["history"], strict=True):
+        assert h["train_loss"] == g["train_loss"] and h["val_loss"] == g["val_loss"]
+
+
 def test_reduce_on_plateau_sets_the_learning_rate():
     cfg = dataclasses.replace(CFG, freeze_input_branch=True)
     params = {"input_branch": {"w": np.ones(3)}, "type_branch": {"w": np.ones(2)}}

@@ -295,7 +295,11 @@ def fit(
     n = len(train_data["images"])
     steps_per_epoch = max(n // cfg.batch_size, 1)
     start_time = time.time() - float(record["elapsed_s"])
-    rng = np.random.default_rng(cfg.seed + int(record["epoch"]))
+    # one generator for the whole run, each epoch's order its next permutation; a resumed run
+    # replays the permutations of the epochs done, so it draws the order an unstopped run would
+    rng = np.random.default_rng(cfg.seed)
+    for _ in range(int(record["epoch"])):
+        rng.permutation(n)
     while int(record["epoch"]) < n_epochs:
         if time_limit_s is not None and time.time() - start_time > time_limit_s:
             break
