@@ -214,3 +214,58 @@ def test_numpy_viewpoint_agrees_with_the_jax_convention(x, y, heading):
     got = float(viewpoint_azimuth_numpy(t, heading))
     difference = abs((got - expected + np.pi) % (2 * np.pi) - np.pi)
     assert difference < 1e-5
+
+
+def test_box_jitter_moves_boxes_not_frames(frames):
+    """With ``box_jitter`` the frames and the vehicles cropped are those without it; about the
+    requested share of crops is cut at a moved box, inside the image, and every target follows
+    that box: the viewpoint and type stay, keypoints move by the box's own affine map."""
+    jittered = dataclasses.replace(SETTINGS, box_jitter=0.15, box_jitter_probability=0.5)
+    moved = same = 0
+    for index, _frame, crops in frames:
+        other = frame_crops(index, 7, LIBRARY, keypoints_of, TYPES, jittered)
+        assert len(other) == len(crops)
+        for a, b in zip(crops, other, strict=True):
+            for key in ("viewpoint", "type", "distance_m", "truncation", "occlusion_level"):
+                np.testing.assert_array_equal(a[key], b[key])
+            if np.array_equal(a["box_wh"], b["box_wh"]):
+                same += 1
+                np.testing.assert_array_equal(a["images"], b["images"])
+                np.testing.assert_array_equal(a["keypoints"], b["keypoints"])
+                continue
+            moved += 1
+            # keypoint x in [0, 1] crop units: x_b w_b + x0_b = x_a w_a + x0_a (the same image u)
+            scale = a["box_wh"] / b["box_wh"]
+            fit = np.polyfit(a["keypoints"][:, 0], b["keypoints"][:, 0], 1)
+            np.testing.assert_allclose(fit[0], scale[0], rtol=1e-4)
+            fit = np.polyfit(a["keypoints"][:, 1], b["keypoints"][:, 1], 1)
+            np.testing.assert_allclose(fit[0], scale[1], rtol=1e-4)
+            # a keypoint outside the moved box is not visible
+            inside = np.all((b["keypoints"] >= 0) & (b["keypoints"] <= 1), axis=1)
+            assert not np.any(b["keypoint_visible"] & ~inside)
+    assert moved >= 3 and same >= 3
+    # same settings, same crops (the jitter's own generator is seeded by seed and frame)
+    again = frame_crops(0, 7, LIBRARY, keypoints_of, TYPES, jittered)
+    first = frame_crops(0, 7, LIBRARY, keypoints_of, TYPES, jittered)
+    for a, b in zip(again, first, strict=True):
+        np.testing.assert_array_equal(a["images"], b["images"])
+
+
+def test_box_jitter_clipped_to_the_image():
+    from vehrecon_jax.cnn.scene_crops import _jittered_label_box
+
+    settings = dataclasses.replace(SETTINGS, box_jitter=5.0, box_jitter_probability=1.0)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        box = _jittered_label_box(np.array([-0.5, 10.5, 30.5, 40.5]), rng, settings, 100, 60)
+        assert box[0] >= -0.5 and box[2] <= 99.5 and box[1] >= -0.5 and box[3] <= 59.5
+        assert box[2] - box[0] >= 1 and box[3] - box[1] >= 1
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("box_jitter", -0.1), ("box_jitter", float("nan")), ("box_jitter_probability", 1.5)],
+)
+def test_box_jitter_settings_checked(field, value):
+    with pytest.raises(ValueError, match=field):
+        SceneCropSettings(**{field: value})

@@ -181,6 +181,9 @@ def render_scene_crops(
     manifest_path = out / "manifest.json"
     if manifest_path.is_file():
         old = json.loads(manifest_path.read_text())
+        if isinstance(old.get("settings"), dict):  # a setting added since: its default then
+            defaults = json.loads(json.dumps(dataclasses.asdict(type(settings)())))
+            old["settings"] = {**defaults, **old["settings"]}
         keys = ("seed", "frames_per_shard", "settings", "type_names", "cad_models", "template_seed")
         # compared as JSON reads them back (tuples become lists)
         changed = [k for k in keys if old.get(k) != json.loads(json.dumps(manifest[k]))]

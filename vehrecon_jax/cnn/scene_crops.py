@@ -93,6 +93,16 @@ class SceneCropSettings:
         frames differ from those rendered without it.
       light_layout: :attr:`~vehrecon_jax.synth.frame.SynthConfig.light_layout` (the shipped
         CNN's crops had ``"one_colour"``, the default).
+      box_jitter: cut a share ``box_jitter_probability`` of the crops at a box around the label
+        box instead, each edge moved by ``box_jitter`` times the box's width (left, right) or
+        height (top, bottom) times a standard-normal draw (:func:`~vehrecon_jax.cnn.test_time.
+        offset_boxes`), clipped to the image; the targets follow the box (keypoints outside it
+        are invisible). At inference the box comes from a detector, not the silhouette (issue
+        17: front and back are confused on 10 % of the demo family's detector boxes against 3 %
+        on its label boxes). The draws come from their own generator, ``default_rng([seed,
+        index, JITTER_STREAM])``, so the frames are those rendered without jitter. 0 (the
+        default, the shipped networks' crops): every crop at its label box.
+      box_jitter_probability: the share of jittered crops (with ``box_jitter > 0``).
     """
 
     crop_size: int = 64
@@ -110,6 +120,16 @@ class SceneCropSettings:
     randomise: bool = True
     depth_channel: bool = False
     light_layout: str = "one_colour"
+    box_jitter: float = 0.0
+    box_jitter_probability: float = 0.5
+
+    def __post_init__(self):
+        if not (np.isfinite(self.box_jitter) and self.box_jitter >= 0):
+            raise ValueError(f"box_jitter must be finite and >= 0, got {self.box_jitter}")
+        if not 0 <= self.box_jitter_probability <= 1:
+            raise ValueError(
+                f"box_jitter_probability must lie in [0, 1], got {self.box_jitter_probability}"
+            )
 
     def synth_config(self):
         from vehrecon_jax.synth.frame import SynthConfig
@@ -131,6 +151,9 @@ class SceneCropSettings:
 #: template vehicle for a network of CAD types): it trains keypoints, wireframe and viewpoint, and
 #: its type loss is 0 (:func:`type_masks`).
 UNKNOWN_TYPE = -1
+
+#: The third seed word of the box-jitter generator (``default_rng([seed, index, JITTER_STREAM])``).
+JITTER_STREAM = 17
 
 
 def type_index(fine_type: str, type_names) -> int:
@@ -200,6 +223,8 @@ def frame_crops(
     _, records = frame_labels(frame, intrinsics, settings.min_visible_pixels)
     depth = frame.view_left.depth
     size = settings.crop_size
+    height, width = image.shape[:2]
+    jitter_rng = np.random.default_rng([seed, index, JITTER_STREAM])
     crops = []
     for vehicle, (vis, row, _location, _ry, _alpha) in zip(frame.vehicles, records, strict=True):
         if row is None or vis.bbox is None or vis.occlusion_level > settings.max_occlusion_level:
@@ -208,6 +233,8 @@ def frame_crops(
         if b[3] + 1 - b[1] < settings.min_box_height_px:
             continue
         box = pixel_range_box(b[0], b[1], b[2] + 1, b[3] + 1)
+        if settings.box_jitter > 0:
+            box = _jittered_label_box(box, jitter_rng, settings, width, height)
         keypoints_v = np.asarray(keypoints_of(vehicle.model), dtype=np.float64)
         keypoints_c = to_camera(frame.ground, vehicle.placement, keypoints_v)
         appearance_c = keypoints_c[topo.APPEARANCE]
@@ -248,6 +275,23 @@ def frame_crops(
             }
         )
     return crops
+
+
+def _jittered_label_box(box, rng, settings: SceneCropSettings, width: int, height: int):
+    """``box`` or, with probability ``settings.box_jitter_probability``, a box around it
+    (:attr:`SceneCropSettings.box_jitter`), clipped to the image's pixel extent. Always draws five
+    numbers, so a vehicle's box does not depend on the draws of the vehicles before it."""
+    from vehrecon_jax.cnn.test_time import offset_boxes
+
+    use, offsets = rng.random() < settings.box_jitter_probability, rng.standard_normal(4)
+    if not use:
+        return box
+    moved = offset_boxes(box, offsets, settings.box_jitter)[0]
+    moved[[0, 2]] = np.clip(moved[[0, 2]], -0.5, width - 0.5)
+    moved[[1, 3]] = np.clip(moved[[1, 3]], -0.5, height - 0.5)
+    if moved[2] - moved[0] < 1 or moved[3] - moved[1] < 1:  # clipped away: keep the label box
+        return box
+    return moved
 
 
 def stack_crops(crops: list[dict], size: int, depth: bool = False) -> dict[str, np.ndarray]:

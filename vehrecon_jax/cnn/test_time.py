@@ -79,12 +79,18 @@ def edge_offsets(boxes: int) -> np.ndarray:
 
 def jittered_boxes(box, boxes: int, jitter: float) -> np.ndarray:
     """(boxes, 4) boxes around ``box`` (x0, y0, x1, y1): :func:`edge_offsets` scaled by ``jitter``
-    times the box's width and height. An offset that would turn a box inside out is shrunk so
-    that every box keeps at least a quarter of the original width and height."""
+    times the box's width and height (:func:`offset_boxes`)."""
+    return offset_boxes(box, edge_offsets(boxes), jitter)
+
+
+def offset_boxes(box, offsets, jitter: float) -> np.ndarray:
+    """(N, 4) ``box`` (x0, y0, x1, y1) with its edges moved by ``offsets`` (N, 4) times ``jitter``
+    times the box's width (x0, x1) or height (y0, y1). An offset that would turn a box inside out
+    is shrunk so that every box keeps at least a quarter of the original width and height."""
     box = np.asarray(box, dtype=np.float64)
     width, height = box[2] - box[0], box[3] - box[1]
     scale = jitter * np.array([width, height, width, height])
-    out = box + edge_offsets(boxes) * scale
+    out = box + np.asarray(offsets, dtype=np.float64).reshape(-1, 4) * scale
     for lo, hi, size in ((0, 2, width), (1, 3, height)):
         thin = out[:, hi] - out[:, lo] < 0.25 * size
         centre = 0.5 * (out[thin, lo] + out[thin, hi])

@@ -27,6 +27,7 @@ import argparse
 from pathlib import Path
 
 from vehrecon_jax.commands import SUMMARIES, add_light_layout_argument
+from vehrecon_jax.errors import InputError
 
 
 def register(subparsers) -> None:
@@ -63,6 +64,20 @@ def register(subparsers) -> None:
     )
     add_light_layout_argument(parser)
     parser.add_argument(
+        "--box-jitter",
+        type=float,
+        default=0.0,
+        help="cut a share of the crops at boxes around the label box, each edge moved by this "
+        "fraction of the box's width or height times a normal draw, as a detector's box differs "
+        "from the silhouette (default 0: every crop at its label box, the shipped networks' crops)",
+    )
+    parser.add_argument(
+        "--box-jitter-probability",
+        type=float,
+        default=0.5,
+        help="share of the crops cut at a jittered box, with --box-jitter > 0 (default 0.5)",
+    )
+    parser.add_argument(
         "--depth-channel",
         action="store_true",
         help="also render the right view, match it (the pipeline's SGBM) and store each crop's "
@@ -91,12 +106,17 @@ def run(args: argparse.Namespace) -> int:
     check_request(
         args.cad, args.templates, args.frames, args.workers, args.frames_per_shard, args.crop_size
     )
-    settings = SceneCropSettings(
-        crop_size=args.crop_size,
-        randomise=not args.no_randomise,
-        light_layout=args.light_layout,
-        depth_channel=args.depth_channel,
-    )
+    try:
+        settings = SceneCropSettings(
+            crop_size=args.crop_size,
+            randomise=not args.no_randomise,
+            light_layout=args.light_layout,
+            depth_channel=args.depth_channel,
+            box_jitter=args.box_jitter,
+            box_jitter_probability=args.box_jitter_probability,
+        )
+    except ValueError as exc:
+        raise InputError("scene-crops", str(exc)) from None
     n_crops, n_shards, elapsed = render_scene_crops(
         args.out,
         list(args.cad),
