@@ -65,6 +65,25 @@ def test_an_existing_data_set_needs_resume_and_the_same_settings(tmp_path, meshe
     assert "seed" in capsys.readouterr().err
 
 
+
+def test_box_jitter_is_a_setting_and_older_manifests_resume(tmp_path, meshes, capsys):
+    assert _run(tmp_path / "out", meshes, "--seed", "3", "--box-jitter", "0.1") == 0
+    manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert manifest["settings"]["box_jitter"] == 0.1
+    # another jitter is another data set
+    assert _run(tmp_path / "out", meshes, "--seed", "3", "--resume") == 2
+    assert "settings" in capsys.readouterr().err
+    # a data set written before the setting existed resumes at its default (0, no jitter)
+    assert _run(tmp_path / "old", meshes, "--seed", "3") == 0
+    path = tmp_path / "old" / "manifest.json"
+    manifest = json.loads(path.read_text())
+    del manifest["settings"]["box_jitter"], manifest["settings"]["box_jitter_probability"]
+    path.write_text(json.dumps(manifest))
+    assert _run(tmp_path / "old", meshes, "--seed", "3", "--resume") == 0
+    assert _run(tmp_path / "bad", meshes, "--box-jitter", "-1") == 2
+    assert "box_jitter must be finite and >= 0" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+
 def _kitti_root(tmp_path):
     training = tmp_path / "kitti" / "training"
     for name in ("image_2", "label_2"):
