@@ -65,7 +65,6 @@ def test_an_existing_data_set_needs_resume_and_the_same_settings(tmp_path, meshe
     assert "seed" in capsys.readouterr().err
 
 
-
 def test_box_jitter_is_a_setting_and_older_manifests_resume(tmp_path, meshes, capsys):
     assert _run(tmp_path / "out", meshes, "--seed", "3", "--box-jitter", "0.1") == 0
     manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
@@ -83,6 +82,7 @@ def test_box_jitter_is_a_setting_and_older_manifests_resume(tmp_path, meshes, ca
     assert _run(tmp_path / "bad", meshes, "--box-jitter", "-1") == 2
     assert "box_jitter must be finite and >= 0" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
+
 
 def _kitti_root(tmp_path):
     training = tmp_path / "kitti" / "training"
