@@ -9,7 +9,7 @@ import pytest
 
 from tests.test_demo import demo_root  # noqa: F401  (session fixture)
 from vehrecon_jax import cli
-from vehrecon_jax.data.kitti import read_labels
+from vehrecon_jax.data.kitti import read_image, read_labels, write_image
 from vehrecon_jax.runs import EXIT_FRAMES_FAILED
 
 SMALL = "[smc]\nn_particles = 30\nn_iterations = 3\nn_seeds = 3\n"
@@ -91,6 +91,28 @@ def test_resume_gives_the_uninterrupted_outputs(root_with_corrupt_frame, tmp_pat
         va = json.loads((whole / "json" / f"{frame_id}.json").read_text())["vehicles"]
         vb = json.loads((resumed / "json" / f"{frame_id}.json").read_text())["vehicles"]
         assert va == vb
+
+
+def test_resume_redoes_a_frame_whose_input_changed(root_with_corrupt_frame, tmp_path, caplog):
+    root, config = root_with_corrupt_frame
+    out = tmp_path / "out"
+    assert _run(root, config, out, "--frames", "000000,000001") == 0
+    manifest = json.loads((out / "manifest/000000.json").read_text())
+    assert sorted(manifest["inputs"]) == sorted(
+        str((root / "training" / sub).resolve())
+        for sub in ("image_2/000000.png", "image_3/000000.png", "calib/000000.txt")
+    )
+    stamps = {f: (out / f"json/{f}.json").stat().st_mtime_ns for f in ("000000", "000001")}
+    # one pixel of the right image of 000000 edited in place: 000000 alone is redone
+    right = root / "training/image_3/000000.png"
+    image = read_image(right)
+    image[0, 0] = 255 - image[0, 0]
+    write_image(right, image)
+    with caplog.at_level("WARNING"):
+        assert _run(root, config, out, "--frames", "000000,000001", "--resume") == 0
+    assert "frame 000000 is redone: input" in caplog.text and "image_3" in caplog.text
+    assert (out / "json/000000.json").stat().st_mtime_ns != stamps["000000"]
+    assert (out / "json/000001.json").stat().st_mtime_ns == stamps["000001"]
 
 
 def test_label_without_volume_fails_its_frame_with_file_and_row(tmp_path, demo_root):  # noqa: F811

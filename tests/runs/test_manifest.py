@@ -3,6 +3,7 @@ clean-up of a frame touches no other frame's files."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 
 import pytest
@@ -37,6 +38,26 @@ def test_done_only_with_every_file_unchanged_and_the_same_settings(tmp_path):
     assert frame_done(tmp_path, "0001", "abc") == (False, "json/0001.json missing")
     manifest_path(tmp_path, "0001").write_text("{not json")
     assert frame_done(tmp_path, "0001", "abc") == (False, "unreadable manifest")
+
+
+def test_done_only_while_every_input_is_unchanged(tmp_path):
+    files = _frame(tmp_path / "out", "0001")
+    image = tmp_path / "in" / "0001.png"
+    image.parent.mkdir()
+    image.write_bytes(b"pixels")
+    document = json.loads(write_manifest(tmp_path / "out", "0001", files, "f", [image]).read_text())
+    assert document["inputs"] == {str(image.resolve()): hashlib.sha256(b"pixels").hexdigest()}
+    assert frame_done(tmp_path / "out", "0001", "f") == (True, "")
+    image.write_bytes(b"other pixels")
+    assert frame_done(tmp_path / "out", "0001", "f") == (False, f"input {image.resolve()} changed")
+    image.unlink()
+    assert frame_done(tmp_path / "out", "0001", "f") == (False, f"input {image.resolve()} missing")
+    # a manifest of before inputs were recorded is judged by its outputs
+    path = manifest_path(tmp_path / "out", "0001")
+    old = json.loads(path.read_text())
+    del old["inputs"]
+    path.write_text(json.dumps(old))
+    assert frame_done(tmp_path / "out", "0001", "f") == (True, "")
 
 
 def test_manifest_lists_relative_paths_and_hashes(tmp_path):

@@ -198,7 +198,15 @@ def reconstruct_dataset(
         log.warning("%s was made from %s: its frames are redone", out, before)
         redo = True
     fingerprint = record_settings(out, config, resume, allow_settings_change, root_text)
-    todo = [i for i in ids if redo or not (resume and frame_done(out, i, fingerprint, pictures)[0])]
+    todo = []
+    for frame_id in ids:
+        done, why = (
+            (False, "") if redo or not resume else frame_done(out, frame_id, fingerprint, pictures)
+        )
+        if not done:
+            todo.append(frame_id)
+            if why.startswith("input "):
+                log.warning("frame %s is redone: %s since it was made", frame_id, why)
     if len(todo) < len(ids):
         log.info("resuming: %d of %d frames already done", len(ids) - len(todo), len(ids))
     # frames of the folder this run does not touch keep what made them: say so, since run.json

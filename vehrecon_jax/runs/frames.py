@@ -75,12 +75,24 @@ def process_frame(reconstructor, frame: Frame, config: Config, out: Path, pictur
         "fingerprint": frame_fingerprint(config),
     }
     files = write_frame_outputs(reconstructor, result, frame, out, timings, provenance)
+    inputs = [frame.left_path, frame.right_path, frame.calib_path]
+    if labels is not None:
+        inputs.append(frame.path("label_2", ".txt"))
+    if detections_path is not None:
+        inputs.append(detections_path)
     if pictures:
         references = labels if labels is not None else _labels_for_pictures(frame)
+        if references is not None:  # the pictures draw the reference boxes
+            inputs.append(frame.path("label_2", ".txt"))
         files += write_pictures(
             reconstructor, result, left, out / "pictures" / frame.id, references
         )
-    return {"vehicles": len(result.estimates), "seconds": timings["total_s"], "files": files}
+    return {
+        "vehicles": len(result.estimates),
+        "seconds": timings["total_s"],
+        "files": files,
+        "inputs": [p for p in inputs if Path(p).is_file()],
+    }
 
 
 def write_frame_outputs(
@@ -230,7 +242,8 @@ def reconstruct_frame_task(
         log.error("frame %s failed: %s", frame_id, exc)
         remove_frame_outputs(out, frame_id)
         return {"frame": frame_id, "ok": False, "problem": str(exc)}
-    write_manifest(out, frame_id, summary.pop("files"), frame_fingerprint(config))
+    files, inputs = summary.pop("files"), summary.pop("inputs")
+    write_manifest(out, frame_id, files, frame_fingerprint(config), inputs)
     return {
         "frame": frame_id,
         "ok": True,

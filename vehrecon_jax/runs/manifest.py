@@ -1,8 +1,12 @@
 """A frame is done when its manifest says so: ``OUT/manifest/<id>.json``, written last and
-atomically, lists every file the frame wrote with its SHA-256 and the run's fingerprint.
+atomically, lists every file the frame wrote with its SHA-256, the run's fingerprint, and the
+SHA-256 of every input file the frame read (``inputs``: images, calibration, the labels or
+detections file its detector read).
 
-``--resume`` skips a frame only when its manifest exists, carries the run's fingerprint and every
-listed file is there with the listed hash. Before a frame is (re)done, :func:`remove_frame_outputs`
+``--resume`` skips a frame only when its manifest exists, carries the run's fingerprint, every
+listed file is there with the listed hash and every input still has the hash it had (an image or
+calibration edited in place since is read again; a manifest written before inputs were recorded
+is judged by its outputs alone). Before a frame is (re)done, :func:`remove_frame_outputs`
 deletes whatever an earlier attempt left: the manifest first (so that a kill during the clean-up
 leaves the frame "not done"), then the files it lists, then any file of the frame's naming
 pattern (a mesh of a vehicle that the new attempt no longer has, outputs of a run killed before
@@ -91,14 +95,18 @@ def frame_files(out: Path, frame_id: str) -> list[Path]:
     return found
 
 
-def write_manifest(out: Path, frame_id: str, files: Iterable[Path], fingerprint: str) -> Path:
-    """Write the frame's manifest (atomic), listing ``files`` (relative to ``out``) and hashes."""
+def write_manifest(
+    out: Path, frame_id: str, files: Iterable[Path], fingerprint: str, inputs: Iterable[Path] = ()
+) -> Path:
+    """Write the frame's manifest (atomic), listing ``files`` (relative to ``out``) and the
+    ``inputs`` the frame read (absolute paths), each with its SHA-256."""
     out = Path(out)
     listed = {
         Path(f).resolve().relative_to(out.resolve()).as_posix(): sha256_file(f)
         for f in sorted(set(map(Path, files)))
     }
-    document = {"frame": frame_id, "fingerprint": fingerprint, "files": listed}
+    read = {str(Path(f).resolve()): sha256_file(f) for f in sorted(set(map(Path, inputs)))}
+    document = {"frame": frame_id, "fingerprint": fingerprint, "files": listed, "inputs": read}
     path = manifest_path(out, frame_id)
     atomic_write_text(path, json.dumps(document, indent=1, sort_keys=True) + "\n")
     return path
@@ -129,6 +137,14 @@ def frame_done(
             return False, f"{relative} missing"
         if sha256_file(target) != digest:
             return False, f"{relative} changed"
+    inputs = document.get("inputs", {})
+    if not isinstance(inputs, dict):
+        return False, "unreadable manifest"
+    for source, digest in inputs.items():
+        if not Path(source).is_file():
+            return False, f"input {source} missing"
+        if sha256_file(source) != digest:
+            return False, f"input {source} changed"
     return True, ""
 
 
