@@ -269,3 +269,21 @@ def test_box_jitter_clipped_to_the_image():
 def test_box_jitter_settings_checked(field, value):
     with pytest.raises(ValueError, match=field):
         SceneCropSettings(**{field: value})
+
+
+def test_check_crop_folder_names_the_folder_and_whose_types(tmp_path):
+    from vehrecon_jax.cnn.scene_crops import check_crop_folder
+    from vehrecon_jax.errors import InputError
+
+    manifest = {"type_names": ["compact", "sedan"]}
+    images = np.zeros((2, 32, 32, 3), np.uint8)
+    check_crop_folder(tmp_path, manifest, images, ("compact", "sedan"), 32, "the weights'")
+    check_crop_folder(tmp_path, manifest, images, None, 32, "the weights'")  # types not checked
+    with pytest.raises(InputError, match=r"manifest.json.*differ from the weights' \('sedan',\)"):
+        check_crop_folder(tmp_path, manifest, images, ("sedan",), 32, "the weights'")
+    with pytest.raises(InputError, match="shape model's.*render with --asm"):
+        check_crop_folder(
+            tmp_path, manifest, images, (), 32, "the shape model's", " (render with --asm)"
+        )
+    with pytest.raises(InputError, match="crops are 32 px, the network's input 64"):
+        check_crop_folder(tmp_path, manifest, images, None, 64, "the weights'")

@@ -364,5 +364,31 @@ def load_shards(folder: Path, limit: int | None = None) -> dict[str, np.ndarray]
     return out
 
 
+def check_crop_folder(
+    folder: Path,
+    manifest: dict,
+    images: np.ndarray,
+    type_names,
+    input_size,
+    types_of: str,
+    hint: str = "",
+) -> None:
+    """InputError unless a crop folder's type classes are ``type_names`` (not checked when None) and
+    its crops (``images`` (N, S, S, C)) are ``input_size`` px; ``types_of`` names whose type list
+    it must match (e.g. "the weights'"), ``hint`` is appended to that message."""
+    from vehrecon_jax.errors import InputError
+
+    types = tuple(manifest.get("type_names", ()))
+    if type_names is not None and types != tuple(type_names):
+        raise InputError(
+            Path(folder) / "manifest.json",
+            f"crop types {types} differ from {types_of} {tuple(type_names)}{hint}",
+        )
+    if images.shape[1] != input_size:
+        raise InputError(
+            folder, f"crops are {images.shape[1]} px, the network's input {input_size}"
+        )
+
+
 def read_manifest(folder: Path) -> dict:
     return json.loads((Path(folder) / "manifest.json").read_text())

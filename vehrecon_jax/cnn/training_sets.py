@@ -87,6 +87,7 @@ def scene_crop_datasets(crops, val_crops, n_train, n_val, cfg, type_names, cad=N
         DEPTH_KEY,
         TRAINING_KEYS,
         UNKNOWN_TYPE,
+        check_crop_folder,
         load_shards,
         read_manifest,
         type_masks,
@@ -108,17 +109,15 @@ def scene_crop_datasets(crops, val_crops, n_train, n_val, cfg, type_names, cad=N
             manifest = read_manifest(folder)
             manifests.setdefault(name, []).append(manifest)
             arrays = load_shards(folder)
-            if tuple(manifest.get("type_names", ())) != tuple(type_names):
-                raise InputError(
-                    folder / "manifest.json",
-                    f"crop types {manifest.get('type_names')} differ from the shape model's "
-                    f"{tuple(type_names)} (render with --asm of this shape model)",
-                )
-            size = arrays["images"].shape[1]
-            if size != cfg.input_size:
-                raise InputError(
-                    folder, f"crops are {size} px, the network's input {cfg.input_size}"
-                )
+            check_crop_folder(
+                folder,
+                manifest,
+                arrays["images"],
+                tuple(type_names),
+                cfg.input_size,
+                "the shape model's",
+                " (render with --asm of this shape model)",
+            )
             part = {k: arrays[k] for k in TRAINING_KEYS}
             if cfg.depth_channel:
                 if DEPTH_KEY not in arrays:

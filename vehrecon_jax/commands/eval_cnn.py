@@ -77,21 +77,23 @@ def evaluate_predictor(predictor, data: dict, batch_size: int) -> dict:
 
 def evaluate_crop_folder(predictor, folder: Path, batch_size: int) -> dict:
     """Figures of the predictor on one ``vehrecon scene-crops`` folder (all its crops)."""
-    from vehrecon_jax.cnn.scene_crops import TRAINING_KEYS, load_shards, read_manifest
+    from vehrecon_jax.cnn.scene_crops import (
+        TRAINING_KEYS,
+        check_crop_folder,
+        load_shards,
+        read_manifest,
+    )
 
     arrays = load_shards(folder)  # names the folder when it is no crop folder
     manifest = read_manifest(folder)
-    types = tuple(manifest.get("type_names", ()))
-    if predictor.type_names and types != tuple(predictor.type_names):
-        raise InputError(
-            folder / "manifest.json",
-            f"crop types {types} differ from the weights' {tuple(predictor.type_names)}",
-        )
-    if arrays["images"].shape[1] != predictor.input_size:
-        raise InputError(
-            folder,
-            f"crops are {arrays['images'].shape[1]} px, the network's input {predictor.input_size}",
-        )
+    check_crop_folder(
+        folder,
+        manifest,
+        arrays["images"],
+        tuple(predictor.type_names) or None,  # weights without a type list: any crop types
+        predictor.input_size,
+        "the weights'",
+    )
     figures = evaluate_predictor(predictor, {k: arrays[k] for k in TRAINING_KEYS}, batch_size)
     figures["light_layout"] = manifest.get("settings", {}).get("light_layout")
     return figures
