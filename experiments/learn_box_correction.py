@@ -43,10 +43,11 @@ DISTANCE_BINS_M = ((0.0, 15.0), (15.0, 25.0), (25.0, 35.0), (35.0, 80.0))
 
 
 def matched_pairs(root: Path, config, frames: int | None = None) -> dict:
-    """(detection box, label box, median depth, f_x, label depth) of every matched vehicle."""
+    """(detection box, label box, median depth, f_x, label depth, image shape) of every matched
+    vehicle."""
     wanted = {name.lower() for name in config.detect.label_types}
     depth_index = CLUSTER_FEATURES.index("median_depth_m")
-    rows = {"detection": [], "label": [], "depth": [], "fx": [], "label_depth": []}
+    rows = {"detection": [], "label": [], "depth": [], "fx": [], "label_depth": [], "shape": []}
     labelled = [f for f in KittiDataset(root).frames() if f.has_labels][:frames]
     for frame in tqdm(labelled, desc=f"frames of {root}", unit="frame"):
         left, right = frame.load_stereo()
@@ -75,18 +76,20 @@ def matched_pairs(root: Path, config, frames: int | None = None) -> dict:
             rows["depth"].append(detections[i].features[depth_index])
             rows["fx"].append(float(rig.fx))
             rows["label_depth"].append(float(labels[j].location[2]))
+            rows["shape"].append(left.shape[:2])
     return {key: np.asarray(value, np.float64) for key, value in rows.items()}
 
 
 def iou_report(pairs: dict, correction=None) -> dict:
     """Median IoU of the matched pairs with their labels (corrected boxes when given), by the
-    label's distance, and the median edge offsets (label - box) in pixels."""
+    label's distance, and the median edge offsets (label - box) in pixels. The boxes are
+    corrected in their own frame's image, as the pipeline does (an edge on the border stays)."""
     boxes = pairs["detection"]
     if correction is not None:
         boxes = np.array(
             [
-                correct_box(b, z, correction, (1e9, 1e9))
-                for b, z in zip(boxes, pairs["depth"], strict=True)
+                correct_box(b, z, correction, tuple(shape))
+                for b, z, shape in zip(boxes, pairs["depth"], pairs["shape"], strict=True)
             ]
         )
     ious = np.array([box_iou(b, g) for b, g in zip(boxes, pairs["label"], strict=True)])
