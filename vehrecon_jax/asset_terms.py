@@ -67,6 +67,11 @@ ASSETS = {
         "cnn_narrow_scene_lights.md",
         "CNN for scenes with red tail lights (opt-in, with --light-layout front_rear)",
     ),
+    "cnn_narrow_scene_jitter": AssetTerms(
+        NON_COMMERCIAL,
+        "cnn_narrow_scene_jitter.md",
+        "CNN trained also on crops at detector-like boxes (opt-in)",
+    ),
 }
 
 #: Report files written beside an asset by the command that made it (same terms as the asset).
