@@ -74,6 +74,35 @@ def keypoint_visibility(points_c: np.ndarray, uv: np.ndarray, depth: np.ndarray,
     return zbuffer_visible(points_c, uv, depth, neighbourhood=0) & inside_box(uv, box)
 
 
+#: How near (deg) the true viewpoint must be to 0 (front seen) or 180 (rear seen) to count as
+#: an end-on view in :func:`end_seen`.
+END_ON_DEG = 30.0
+#: Distance [m] beyond which an end-on view counts as far in the by-end-seen summary.
+FAR_M = 25.0
+
+
+def end_seen(viewpoint_deg: float) -> str:
+    """ "front" if the true viewpoint (deg; 0 = the vehicle's front faces the camera) is within
+    :data:`END_ON_DEG` of 0, "rear" if within it of 180, else "side"."""
+    v = float(viewpoint_deg) % 360.0
+    if min(v, 360.0 - v) < END_ON_DEG:
+        return "front"
+    if abs(v - 180.0) < END_ON_DEG:
+        return "rear"
+    return "side"
+
+
+def by_end_seen(records: list[dict]) -> dict:
+    """:func:`summary` of the records by the end the camera sees, all and beyond :data:`FAR_M`
+    (front/back confusions gather at far end-on views; docs/results.md, Part 0l)."""
+    out = {}
+    for end in ("front", "rear", "side"):
+        of_end = [r for r in records if end_seen(r["true_viewpoint_deg"]) == end]
+        out[end] = summary(of_end)
+        out[f"{end} beyond {FAR_M:g} m"] = summary([r for r in of_end if r["distance_m"] > FAR_M])
+    return out
+
+
 def vehicle_records(root: Path, cnn: CNNPredictor, peak: float) -> list[dict]:
     training = root / "training"
     folder = training / "vehicles"
@@ -124,6 +153,7 @@ def vehicle_records(root: Path, cnn: CNNPredictor, peak: float) -> list[dict]:
                 "frame": frame,
                 "distance_m": float(np.hypot(*t)),
                 "viewpoint_error_deg": angular_error_deg(mode, truth),
+                "true_viewpoint_deg": float(np.degrees(truth) % 360.0),
                 "type_correct": cnn.type_names[int(np.argmax(types[0]))] == vehicle["type"],
                 "strong_peaks": int(strong.sum()),
                 "pck_correct": int(np.sum(near & visible)),
@@ -199,7 +229,8 @@ def main(argv=None) -> int:
     for lo, hi in ((0.0, DISTANCE_BINS_M[0][0]), *DISTANCE_BINS_M):
         inside = [r for r in records if lo <= r["distance_m"] < hi]
         result["by_distance"][f"{lo:g}-{hi:g} m"] = summary(inside)
-    print(json.dumps({k: result[k] for k in ("all", "by_distance")}, indent=1))
+    result["by_end_seen"] = by_end_seen(records)
+    print(json.dumps({k: result[k] for k in ("all", "by_distance", "by_end_seen")}, indent=1))
     if args.json:
         atomic_write_text(args.json, json.dumps({**result, "vehicles": records}, indent=1) + "\n")
     return 0

@@ -73,3 +73,33 @@ def test_keypoint_visibility_reads_the_surface_at_the_keypoints_pixel(script):
     # on the wall: seen; behind the occluder: hidden; in front of the wall but behind the
     # occluder: hidden; outside the image and the box: not counted
     assert visible.tolist() == [True, False, False, False]
+
+
+def test_end_seen_splits_the_circle_at_30_deg_from_each_end(script):
+    assert script.end_seen(0.0) == "front" and script.end_seen(355.0) == "front"
+    assert script.end_seen(29.9) == "front" and script.end_seen(30.0) == "side"
+    assert script.end_seen(180.0) == "rear" and script.end_seen(151.0) == "rear"
+    assert script.end_seen(150.0) == "side" and script.end_seen(209.9) == "rear"
+    assert script.end_seen(90.0) == "side" and script.end_seen(-5.0) == "front"
+
+
+def test_by_end_seen_counts_confusions_per_end_and_far(script):
+    def record(viewpoint, error, distance):
+        return {
+            "true_viewpoint_deg": viewpoint,
+            "viewpoint_error_deg": error,
+            "distance_m": distance,
+            "type_correct": True,
+            "strong_peaks": 0,
+            "pck_correct": 0,
+            "pck_total": 1,
+            "peak_error_box": None,
+        }
+
+    records = [record(178.0, 175.0, 33.0), record(182.0, 3.0, 10.0), record(5.0, 2.0, 30.0)]
+    out = script.by_end_seen(records)
+    assert out["rear"]["n"] == 2 and out["rear"]["viewpoint_front_back_pct"] == 50.0
+    assert out["rear beyond 25 m"]["n"] == 1
+    assert out["rear beyond 25 m"]["viewpoint_front_back_pct"] == 100.0
+    assert out["front"]["n"] == 1 and out["front"]["viewpoint_front_back_pct"] == 0.0
+    assert out["side"] == {"n": 0} and out["side beyond 25 m"] == {"n": 0}
