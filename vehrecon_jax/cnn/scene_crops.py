@@ -98,10 +98,11 @@ class SceneCropSettings:
         height (top, bottom) times a standard-normal draw (:func:`~vehrecon_jax.cnn.test_time.
         offset_boxes`), clipped to the image; the targets follow the box (keypoints outside it
         are invisible). At inference the box comes from a detector, not the silhouette (issue
-        17: front and back are confused on 10 % of the demo family's detector boxes against 3 %
-        on its label boxes). The draws come from their own generator, ``default_rng([seed,
-        index, JITTER_STREAM])``, so the frames are those rendered without jitter. 0 (the
-        default, the shipped networks' crops): every crop at its label box.
+        17: the shipped CNN confuses front and back on 12.1 % of the demo family's detector
+        boxes against 4.0 % on its label boxes; docs/results.md, Part 0l). The draws come from
+        their own generator, ``default_rng([seed, index, JITTER_STREAM])``, so the frames are
+        those rendered without jitter. 0 (the default, the shipped networks' crops): every crop
+        at its label box.
       box_jitter_probability: the share of jittered crops (with ``box_jitter > 0``).
     """
 
