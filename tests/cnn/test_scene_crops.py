@@ -287,3 +287,24 @@ def test_check_crop_folder_names_the_folder_and_whose_types(tmp_path):
         )
     with pytest.raises(InputError, match="crops are 32 px, the network's input 64"):
         check_crop_folder(tmp_path, manifest, images, None, 64, "the weights'")
+
+
+def test_turn_around_gives_each_crop_its_twin_from_the_other_end(frames):
+    """``turn_around``: the same frames, each vehicle turned round in place, so a frame whose
+    labelled vehicles are the same gives crops whose viewpoints differ by pi and whose boxes are
+    about the same (the same footprint; box meshes are only nearly symmetric front to back)."""
+    turned = dataclasses.replace(SETTINGS, turn_around=True)
+    assert turned.synth_config().turn_around and not SETTINGS.synth_config().turn_around
+    compared = 0
+    for index, _frame, crops in frames:
+        other = frame_crops(index, 7, LIBRARY, keypoints_of, TYPES, turned)
+        if len(other) != len(crops):  # a vehicle's visibility changed with its turn
+            continue
+        for a, b in zip(crops, other, strict=True):
+            np.testing.assert_array_equal(a["distance_m"], b["distance_m"])
+            np.testing.assert_array_equal(a["type"], b["type"])
+            difference = (float(b["viewpoint"]) - float(a["viewpoint"])) % (2 * np.pi)
+            np.testing.assert_allclose(difference, np.pi, atol=1e-4)
+            assert np.all(np.abs(a["box_wh"] - b["box_wh"]) <= 0.25 * a["box_wh"] + 2)
+            compared += 1
+    assert compared >= 6

@@ -84,6 +84,31 @@ def test_box_jitter_is_a_setting_and_older_manifests_resume(tmp_path, meshes, ca
     assert not (tmp_path / "bad").exists()
 
 
+def test_turn_around_is_a_setting_with_the_seeds_frames(tmp_path, meshes, capsys):
+    assert _run(tmp_path / "plain", meshes, "--seed", "3") == 0
+    assert _run(tmp_path / "turned", meshes, "--seed", "3", "--turn-around") == 0
+    manifest = json.loads((tmp_path / "turned" / "manifest.json").read_text())
+    assert manifest["settings"]["turn_around"] is True
+    a, b = load_shards(tmp_path / "plain"), load_shards(tmp_path / "turned")
+    assert len(a["images"]) > 0 and len(b["images"]) > 0
+    # the same frames: every frame's vehicles at the same distances; viewpoints half a turn off
+    # wherever a frame labels the same vehicles
+    assert set(a["frame"]) == set(b["frame"])
+    paired = 0
+    for frame in set(a["frame"]):
+        ia, ib = np.flatnonzero(a["frame"] == frame), np.flatnonzero(b["frame"] == frame)
+        if len(ia) != len(ib):
+            continue
+        np.testing.assert_array_equal(a["distance_m"][ia], b["distance_m"][ib])
+        turn = (b["viewpoint"][ib] - a["viewpoint"][ia]) % (2 * np.pi)
+        np.testing.assert_allclose(turn, np.pi, atol=1e-4)
+        paired += len(ia)
+    assert paired > 0
+    # a plain data set does not resume as a turned one
+    assert _run(tmp_path / "plain", meshes, "--seed", "3", "--turn-around", "--resume") == 2
+    assert "settings" in capsys.readouterr().err
+
+
 def _kitti_root(tmp_path):
     training = tmp_path / "kitti" / "training"
     for name in ("image_2", "label_2"):

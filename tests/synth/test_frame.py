@@ -208,3 +208,48 @@ def test_tail_lights_are_red_and_head_lights_clear_and_the_scene_is_otherwise_th
 def test_light_layout_is_checked():
     with pytest.raises(ValueError, match="light_layout"):
         SynthConfig(light_layout="blue")
+
+
+def test_turned_round_adds_pi_and_wraps():
+    from vehrecon_jax.synth.frame import turned_round
+    from vehrecon_jax.synth.layout import Placement
+
+    for heading, expected in ((0.0, np.pi), (0.5, 0.5 - np.pi), (-2.0, np.pi - 2.0), (np.pi, 0.0)):
+        turned = turned_round(Placement(2, "parked_right", (10.0, -3.0), heading))
+        assert turned.model == 2 and turned.role == "parked_right"
+        assert turned.translation == (10.0, -3.0)
+        np.testing.assert_allclose(turned.heading, expected, atol=1e-12)
+        assert -np.pi < turned.heading <= np.pi
+
+
+def test_turn_around_shows_the_same_vehicles_from_their_other_end():
+    """Same seed with and without ``turn_around``: the same street, models, places and paint, each
+    heading + pi, and the pictures differ only where vehicles are (the scene behind is the
+    seed's): the turn happens after the layout and draws nothing."""
+    small = dict(lidar=False, max_vehicles=4, width=400, height=150, focal=240.0, cx=199.5, cy=70.0)
+    plain = make_frame(np.random.default_rng([5, 2]), LIBRARY, SynthConfig(**small))
+    turned = make_frame(
+        np.random.default_rng([5, 2]), LIBRARY, SynthConfig(**small, turn_around=True)
+    )
+    assert turned.street == plain.street and len(turned.vehicles) == len(plain.vehicles) > 1
+    for a, b in zip(plain.vehicles, turned.vehicles, strict=True):
+        assert a.model.name == b.model.name and a.paint == b.paint
+        assert a.placement.translation == b.placement.translation
+        difference = (b.placement.heading - a.placement.heading) % (2 * np.pi)
+        np.testing.assert_allclose(difference, np.pi, atol=1e-9)
+        # a half turn about the vertical through the placement: each vertex and its turned self
+        # have their midpoint on that vertical (in G: x, y = the translation)
+        rotation, origin = np.asarray(plain.ground.rotation), np.asarray(plain.ground.origin)
+        midpoints_g = ((a.vertices_c + b.vertices_c) / 2 - origin) @ rotation
+        np.testing.assert_allclose(midpoints_g[:, :2] - a.placement.translation, 0.0, atol=1e-6)
+    background = (plain.view_left.instance == 0) & (turned.view_left.instance == 0)
+    assert background.mean() > 0.5
+    np.testing.assert_array_equal(
+        plain.view_left.depth[background], turned.view_left.depth[background]
+    )
+    # the look's draws (sun, exposure, noise) are the seed's: the background's pixels are
+    # the same but where the vehicles' shadows moved
+    same = np.all(plain.left[background] == turned.left[background], axis=-1)
+    assert same.mean() > 0.8, same.mean()
+    vehicle = plain.view_left.instance > 0
+    assert not np.array_equal(plain.left[vehicle], turned.left[vehicle])

@@ -104,6 +104,13 @@ class SceneCropSettings:
         those rendered without jitter. 0 (the default, the shipped networks' crops): every crop
         at its label box.
       box_jitter_probability: the share of jittered crops (with ``box_jitter > 0``).
+      turn_around: render every frame with each vehicle turned round in place
+        (:attr:`~vehrecon_jax.synth.frame.SynthConfig.turn_around`): the same frames as without
+        it (street, vehicles, look, boxes' jitter draws), every vehicle seen from its other end.
+        A folder of these beside the folder of the same seed without it gives each crop its twin
+        showing the other end at the same place, size and light, so only the end shown tells the
+        viewpoint (issue 17: both shipped CNNs give a far end-on car the same viewpoint whichever
+        end it shows; docs/results.md, Part 0l).
     """
 
     crop_size: int = 64
@@ -123,6 +130,7 @@ class SceneCropSettings:
     light_layout: str = "one_colour"
     box_jitter: float = 0.0
     box_jitter_probability: float = 0.5
+    turn_around: bool = False
 
     def __post_init__(self):
         if not (np.isfinite(self.box_jitter) and self.box_jitter >= 0):
@@ -145,6 +153,7 @@ class SceneCropSettings:
             lidar=False,
             right_view=self.depth_channel,
             light_layout=self.light_layout,
+            turn_around=self.turn_around,
         )
 
 

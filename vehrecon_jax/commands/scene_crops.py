@@ -78,6 +78,13 @@ def register(subparsers) -> None:
         help="share of the crops cut at a jittered box, with --box-jitter > 0 (default 0.5)",
     )
     parser.add_argument(
+        "--turn-around",
+        action="store_true",
+        help="turn every vehicle round in place (heading + 180 deg): the frames of the same seed "
+        "without it, each vehicle seen from its other end (train on both folders for crop pairs "
+        "that differ only in the end shown)",
+    )
+    parser.add_argument(
         "--depth-channel",
         action="store_true",
         help="also render the right view, match it (the pipeline's SGBM) and store each crop's "
@@ -114,6 +121,7 @@ def run(args: argparse.Namespace) -> int:
             depth_channel=args.depth_channel,
             box_jitter=args.box_jitter,
             box_jitter_probability=args.box_jitter_probability,
+            turn_around=args.turn_around,
         )
     except ValueError as exc:
         raise InputError("scene-crops", str(exc)) from None

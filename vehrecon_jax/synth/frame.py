@@ -86,6 +86,12 @@ class SynthConfig:
     #: where it counts). Both draw the same random numbers, so a seed gives the same scene in
     #: both, and only the tail (or head) lights' colour differs.
     light_layout: str = "one_colour"
+    #: Turn every vehicle round in place after the layout is drawn (heading + pi about its
+    #: centre; the footprints stay where they are). The frame draws the same random numbers, so a
+    #: seed with and without it gives the same street, vehicles, paint and light, each vehicle
+    #: seen from its other end: training pairs in which only the end shown decides the
+    #: viewpoint (issue 17: both CNNs read a far end-on car the same whichever end it shows).
+    turn_around: bool = False
 
     def __post_init__(self):
         if self.light_layout not in LIGHT_LAYOUTS:
@@ -241,6 +247,14 @@ def vehicle_vertices_in_camera(ground: GroundFrame, placement: Placement, vertic
     return ground.to_camera(x_g)
 
 
+def turned_round(placement: Placement) -> Placement:
+    """``placement`` with its heading + pi, wrapped to (-pi, pi]: the same footprint (V's origin
+    is the footprint's centre), the vehicle facing the other way."""
+    heading = float((placement.heading + np.pi) % (2 * np.pi))
+    heading = heading - 2 * np.pi if heading > np.pi else heading
+    return dataclasses.replace(placement, heading=heading)
+
+
 def make_frame(
     rng: np.random.Generator,
     library: list[VehicleModel],
@@ -278,6 +292,8 @@ def make_frame(
         free_probability=config.free_heading_probability,
         max_along=config.max_along_m,
     )
+    if config.turn_around:
+        placements = [turned_round(p) for p in placements]
     vehicles = []
     g = _draw(rng, look.glass_albedo_scale)
     glass_albedo = (0.03 * g, 0.035 * g, 0.04 * g)
