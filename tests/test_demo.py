@@ -80,3 +80,22 @@ def test_demo_scenes_with_red_tail_lights_are_the_same_scenes(tmp_path):
         red / "image_2" / "000000.png"
     ).read_bytes()
     assert json.loads((tmp_path / "b" / "synth.json").read_text())["light_layout"] == "front_rear"
+
+
+def test_demo_scenes_turned_round_label_the_same_places_facing_the_other_way(tmp_path):
+    import json
+
+    from vehrecon_jax.data.kitti import read_labels
+
+    plain = make_demo_dataset(tmp_path / "a", frames=1, seed=3, min_vehicles=2, max_vehicles=2)
+    turned = make_demo_dataset(
+        tmp_path / "b", frames=1, seed=3, min_vehicles=2, max_vehicles=2, turn_around=True
+    )
+    a = read_labels(plain / "label_2" / "000000.txt")
+    b = read_labels(turned / "label_2" / "000000.txt")
+    assert len(a) == len(b) > 0
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_allclose(x.location, y.location, atol=0.02)
+        turn = (y.rotation_y - x.rotation_y) % (2 * np.pi)
+        np.testing.assert_allclose(turn, np.pi, atol=0.02)
+    assert json.loads((tmp_path / "b" / "synth.json").read_text())["turn_around"] is True

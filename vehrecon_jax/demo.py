@@ -40,16 +40,22 @@ def make_demo_dataset(
     min_vehicles: int = 2,
     max_vehicles: int = 4,
     light_layout: str = "one_colour",
+    turn_around: bool = False,
 ) -> Path:
     """Renders ``frames`` KITTI-layout frames of template vehicles into ``out/training``
-    (``light_layout``: :attr:`~vehrecon_jax.synth.frame.SynthConfig.light_layout`)."""
+    (``light_layout``, ``turn_around``: :class:`~vehrecon_jax.synth.frame.SynthConfig`'s; with
+    ``turn_around`` the same scenes with every vehicle turned round in place, for diagnostics)."""
     from vehrecon_jax.synth.frame import SynthConfig
     from vehrecon_jax.synth.frame_job import FrameJob
     from vehrecon_jax.synth.vehicles import template_keypoints
     from vehrecon_jax.synth.writer import make_folders
 
     config = SynthConfig(
-        min_vehicles=min_vehicles, max_vehicles=max_vehicles, lidar=True, light_layout=light_layout
+        min_vehicles=min_vehicles,
+        max_vehicles=max_vehicles,
+        lidar=True,
+        light_layout=light_layout,
+        turn_around=turn_around,
     )
     training = make_folders(Path(out))
     # a template vehicle's mesh vertices are its keypoints: exact ground-truth keypoints
@@ -65,6 +71,7 @@ def make_demo_dataset(
                 "seed": seed,
                 "vehicles": f"template_exemplars(seed={DEMO_VEHICLE_SEED})",
                 "light_layout": light_layout,
+                "turn_around": turn_around,
             },
             indent=1,
         ),
