@@ -151,6 +151,7 @@ def vehicle_records(root: Path, cnn: CNNPredictor, peak: float) -> list[dict]:
             near = np.linalg.norm(positions - uv, axis=1) <= 0.1 * max(width, box[3] - box[1])
             record = {
                 "frame": frame,
+                "label_row": int(vehicle["label_row"]),
                 "distance_m": float(np.hypot(*t)),
                 "viewpoint_error_deg": angular_error_deg(mode, truth),
                 "true_viewpoint_deg": float(np.degrees(truth) % 360.0),
