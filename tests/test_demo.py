@@ -99,3 +99,19 @@ def test_demo_scenes_turned_round_label_the_same_places_facing_the_other_way(tmp
         turn = (y.rotation_y - x.rotation_y) % (2 * np.pi)
         np.testing.assert_allclose(turn, np.pi, atol=0.02)
     assert json.loads((tmp_path / "b" / "synth.json").read_text())["turn_around"] is True
+
+
+def test_demo_scenes_with_topology_parts_are_the_same_scenes(tmp_path):
+    import json
+
+    default = make_demo_dataset(tmp_path / "a", frames=1, seed=3, min_vehicles=2, max_vehicles=2)
+    fixed = make_demo_dataset(
+        tmp_path / "b", frames=1, seed=3, min_vehicles=2, max_vehicles=2, template_parts="topology"
+    )
+    assert (default / "label_2" / "000000.txt").read_text() == (
+        fixed / "label_2" / "000000.txt"
+    ).read_text()
+    assert (default / "image_2" / "000000.png").read_bytes() != (
+        fixed / "image_2" / "000000.png"
+    ).read_bytes()
+    assert json.loads((tmp_path / "b" / "synth.json").read_text())["template_parts"] == "topology"

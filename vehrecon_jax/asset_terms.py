@@ -72,6 +72,11 @@ ASSETS = {
         "cnn_narrow_scene_jitter.md",
         "CNN trained also on crops at detector-like boxes (opt-in)",
     ),
+    "cnn_narrow_scene_parts": AssetTerms(
+        NON_COMMERCIAL,
+        "cnn_narrow_scene_parts.md",
+        "CNN trained on template vehicles with their glass and lights from the topology",
+    ),
 }
 
 #: Report files written beside an asset by the command that made it (same terms as the asset).

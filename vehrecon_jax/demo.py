@@ -26,11 +26,12 @@ log = logging.getLogger(__name__)
 DEMO_VEHICLE_SEED = 12345
 
 
-def template_vehicle_library(seed: int = DEMO_VEHICLE_SEED):
-    """Renderable template vehicles of ``template_exemplars(seed)`` (36), the demo's by default."""
+def template_vehicle_library(seed: int = DEMO_VEHICLE_SEED, parts: str = "geometric"):
+    """Renderable template vehicles of ``template_exemplars(seed)`` (36), the demo's by default
+    (``parts``: :data:`vehrecon_jax.synth.TEMPLATE_PARTS`)."""
     from vehrecon_jax.synth.vehicles import template_vehicle_library as library
 
-    return library(seed)
+    return library(seed, parts)
 
 
 def make_demo_dataset(
@@ -41,10 +42,13 @@ def make_demo_dataset(
     max_vehicles: int = 4,
     light_layout: str = "one_colour",
     turn_around: bool = False,
+    template_parts: str = "geometric",
 ) -> Path:
     """Renders ``frames`` KITTI-layout frames of template vehicles into ``out/training``
     (``light_layout``, ``turn_around``: :class:`~vehrecon_jax.synth.frame.SynthConfig`'s; with
-    ``turn_around`` the same scenes with every vehicle turned round in place, for diagnostics)."""
+    ``turn_around`` the same scenes with every vehicle turned round in place, for diagnostics;
+    ``template_parts``: :data:`vehrecon_jax.synth.TEMPLATE_PARTS`, the same scenes with the
+    vehicles' glass and lights labelled otherwise)."""
     from vehrecon_jax.synth.frame import SynthConfig
     from vehrecon_jax.synth.frame_job import FrameJob
     from vehrecon_jax.synth.vehicles import template_keypoints
@@ -59,7 +63,8 @@ def make_demo_dataset(
     )
     training = make_folders(Path(out))
     # a template vehicle's mesh vertices are its keypoints: exact ground-truth keypoints
-    job = FrameJob(template_vehicle_library(), config, training, seed, template_keypoints)
+    library = template_vehicle_library(parts=template_parts)
+    job = FrameJob(library, config, training, seed, template_keypoints)
     for index in range(frames):
         job(index)
     atomic_write_text(
@@ -72,6 +77,7 @@ def make_demo_dataset(
                 "vehicles": f"template_exemplars(seed={DEMO_VEHICLE_SEED})",
                 "light_layout": light_layout,
                 "turn_around": turn_around,
+                "template_parts": template_parts,
             },
             indent=1,
         ),
@@ -88,7 +94,12 @@ def demo_config(config=None):
 
 
 def run_demo(
-    out: str | Path, frames: int = 3, seed: int = 0, config=None, light_layout: str = "one_colour"
+    out: str | Path,
+    frames: int = 3,
+    seed: int = 0,
+    config=None,
+    light_layout: str = "one_colour",
+    template_parts: str = "geometric",
 ) -> dict:
     """Renders the embedded scenes, reconstructs them, evaluates and draws; returns the metrics.
 
@@ -104,7 +115,13 @@ def run_demo(
     out = Path(out)
     config = demo_config(config)
     started = time.perf_counter()
-    root = make_demo_dataset(out / "scenes", frames=frames, seed=seed, light_layout=light_layout)
+    root = make_demo_dataset(
+        out / "scenes",
+        frames=frames,
+        seed=seed,
+        light_layout=light_layout,
+        template_parts=template_parts,
+    )
     log.info("rendered %d frames in %.1f s", frames, time.perf_counter() - started)
     reconstructor = reconstructor_for(config)
     prediction = out / "reconstruction"

@@ -264,7 +264,12 @@ def test_box_jitter_clipped_to_the_image():
 
 @pytest.mark.parametrize(
     "field, value",
-    [("box_jitter", -0.1), ("box_jitter", float("nan")), ("box_jitter_probability", 1.5)],
+    [
+        ("box_jitter", -0.1),
+        ("box_jitter", float("nan")),
+        ("box_jitter_probability", 1.5),
+        ("template_parts", "painted"),
+    ],
 )
 def test_box_jitter_settings_checked(field, value):
     with pytest.raises(ValueError, match=field):

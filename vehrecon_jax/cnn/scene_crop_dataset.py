@@ -48,13 +48,14 @@ class ShardJob:
         return shard, len(crops)
 
 
-def vehicle_library(cad: Sequence[Path], template_seed: int | None):
-    """The meshes of the CAD folders, then the template vehicles of ``template_seed`` (if any)."""
+def vehicle_library(cad: Sequence[Path], template_seed: int | None, template_parts="geometric"):
+    """The meshes of the CAD folders, then the template vehicles of ``template_seed`` (if any),
+    their parts labelled by ``template_parts`` (:data:`vehrecon_jax.synth.TEMPLATE_PARTS`)."""
     from vehrecon_jax.synth.vehicles import load_vehicle_library, template_vehicle_library
 
     library = load_vehicle_library(cad) if cad else []
     if template_seed is not None:
-        library += template_vehicle_library(template_seed)
+        library += template_vehicle_library(template_seed, template_parts)
     return library
 
 
@@ -77,7 +78,7 @@ def keypoints_function(cache: Path):
 def _init_worker(cad, template_seed, cache, type_names, settings, seed, out, frames_per_shard):
     global _JOB
     _JOB = ShardJob(
-        vehicle_library(cad, template_seed),
+        vehicle_library(cad, template_seed, settings.template_parts),
         keypoints_function(cache),
         type_names,
         settings,
@@ -152,7 +153,7 @@ def render_scene_crops(
     from vehrecon_jax.data.atomic import atomic_write_text
 
     check_request(cad, template_seed, frames, workers, frames_per_shard, settings.crop_size)
-    library = vehicle_library(cad, template_seed)
+    library = vehicle_library(cad, template_seed, settings.template_parts)
     unknown = sorted({m.fine_type for m in library if m.source} - set(type_names))
     if unknown:
         raise InputError(cad[0], f"mesh types {unknown} are not among the types {type_names}")

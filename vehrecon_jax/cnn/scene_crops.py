@@ -111,6 +111,9 @@ class SceneCropSettings:
         showing the other end at the same place, size and light, so only the end shown tells the
         viewpoint (issue 17: both shipped CNNs give a far end-on car the same viewpoint whichever
         end it shows; docs/results.md, Part 0l).
+      template_parts: how the template vehicles' faces get their parts
+        (:data:`vehrecon_jax.synth.TEMPLATE_PARTS`; "geometric", the default, the shipped CNN's
+        crops; "topology" for ``cnn_narrow_scene_parts``, docs/results.md Part 0n).
     """
 
     crop_size: int = 64
@@ -131,8 +134,15 @@ class SceneCropSettings:
     box_jitter: float = 0.0
     box_jitter_probability: float = 0.5
     turn_around: bool = False
+    template_parts: str = "geometric"
 
     def __post_init__(self):
+        from vehrecon_jax.synth import TEMPLATE_PARTS
+
+        if self.template_parts not in TEMPLATE_PARTS:
+            raise ValueError(
+                f"template_parts must be one of {TEMPLATE_PARTS}, got {self.template_parts!r}"
+            )
         if not (np.isfinite(self.box_jitter) and self.box_jitter >= 0):
             raise ValueError(f"box_jitter must be finite and >= 0, got {self.box_jitter}")
         if not 0 <= self.box_jitter_probability <= 1:

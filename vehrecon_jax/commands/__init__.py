@@ -46,6 +46,22 @@ SUMMARIES = {
 }
 
 
+def add_template_parts_argument(parser) -> None:
+    """``--template-parts`` (:data:`vehrecon_jax.synth.TEMPLATE_PARTS`) for the commands that
+    render template vehicles."""
+    from vehrecon_jax.synth import TEMPLATE_PARTS
+
+    parser.add_argument(
+        "--template-parts",
+        choices=TEMPLATE_PARTS,
+        default=TEMPLATE_PARTS[0],
+        help="geometric (default): template vehicles' glass and lights by the CAD meshes' "
+        "geometric rules, which miss panes and lights on some exemplars (what the shipped CNN "
+        "was trained on); topology: from the shape topology, every template with windscreen, "
+        "rear window and lights (docs/results.md, Part 0n)",
+    )
+
+
 def add_light_layout_argument(parser) -> None:
     """``--light-layout`` (:attr:`vehrecon_jax.synth.frame.SynthConfig.light_layout`) for the
     commands that render scenes."""

@@ -5,7 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from vehrecon_jax.commands import SUMMARIES, add_light_layout_argument
+from vehrecon_jax.commands import (
+    SUMMARIES,
+    add_light_layout_argument,
+    add_template_parts_argument,
+)
 
 
 def register(subparsers) -> None:
@@ -25,6 +29,7 @@ def register(subparsers) -> None:
         help="TOML config (default: the package default, Full+refine with the shipped CNN)",
     )
     add_light_layout_argument(parser)
+    add_template_parts_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -34,6 +39,11 @@ def run(args: argparse.Namespace) -> int:
 
     config = load_config(args.config) if args.config else None
     run_demo(
-        args.out, frames=args.frames, seed=args.seed, config=config, light_layout=args.light_layout
+        args.out,
+        frames=args.frames,
+        seed=args.seed,
+        config=config,
+        light_layout=args.light_layout,
+        template_parts=args.template_parts,
     )
     return 0

@@ -26,7 +26,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from vehrecon_jax.commands import SUMMARIES, add_light_layout_argument
+from vehrecon_jax.commands import (
+    SUMMARIES,
+    add_light_layout_argument,
+    add_template_parts_argument,
+)
 from vehrecon_jax.errors import InputError
 
 
@@ -63,6 +67,7 @@ def register(subparsers) -> None:
         "--no-randomise", action="store_true", help="the benchmark's look, no randomisation"
     )
     add_light_layout_argument(parser)
+    add_template_parts_argument(parser)
     parser.add_argument(
         "--box-jitter",
         type=float,
@@ -122,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
             box_jitter=args.box_jitter,
             box_jitter_probability=args.box_jitter_probability,
             turn_around=args.turn_around,
+            template_parts=args.template_parts,
         )
     except ValueError as exc:
         raise InputError("scene-crops", str(exc)) from None

@@ -20,6 +20,15 @@ part image:
 
 These rules are approximate (a pickup's bed or a van's high windows are labelled by the same
 rules); the data card says so.
+
+Template vehicles (:func:`template_vehicle_library`, the embedded default's family) are the shape
+topology's surface, whose faces have a meaning by construction, so :func:`template_parts` labels
+their glass and lights from the topology instead (windscreen, rear window, side windows, head and
+tail lights; wheels by the geometric rule). The geometric rules above missed whole panes there:
+a rear window flatter than about 32 deg from the horizontal counts as roof (``|n_z| >= 0.85``),
+and the light band's height window missed the lights of most exemplars, so some template cars had
+no windscreen, no rear window or no head lights (issue 17: the demo's 33.1 m car, whose rear
+without glass every CNN read as a front; docs/results.md, Part 0n).
 """
 
 from __future__ import annotations
@@ -99,6 +108,39 @@ def label_parts(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return part
 
 
+#: Topology quads (station index i: between stations i and i + 1; ring segment j: between ring
+#: points j and j + 1) that are glass or lights on a template vehicle
+#: (:data:`vehrecon_jax.shape.topology.STATIONS`, :data:`~vehrecon_jax.shape.topology.RING`):
+#: windscreen cowl -> roof_front and rear window roof_back -> deck over the top (segments
+#: top.left -> top.centre -> top.right), side windows cowl -> deck between belt and top, head
+#: lights front_face -> front_bumper and tail lights rear_bumper -> rear_face between low and
+#: belt on either side.
+TEMPLATE_WINDOW_QUADS = tuple((i, j) for i in (4, 7) for j in (4, 5)) + tuple(
+    (i, j) for i in (4, 5, 6, 7) for j in (3, 6)
+)
+TEMPLATE_LIGHT_QUADS = tuple((i, j) for i in (0, 10) for j in (2, 7))
+
+
+def template_parts(vertices: np.ndarray) -> np.ndarray:
+    """(F,) part label per face of the shape topology's surface :data:`~vehrecon_jax.shape.
+    topology.FACES` over the keypoints ``vertices`` (K, 3) in V: glass and lights from the
+    topology (:data:`TEMPLATE_WINDOW_QUADS`, :data:`TEMPLATE_LIGHT_QUADS`), wheels and underbody
+    by :func:`label_parts`' geometric rule, body elsewhere."""
+    from vehrecon_jax.shape.topology import FACES, N_STATIONS, RING_SIZE
+
+    faces = np.asarray(FACES, dtype=np.int64)
+    n_quads = (N_STATIONS - 1) * RING_SIZE
+    geometric = label_parts(vertices, faces)
+    part = np.full(len(faces), PART_BODY, dtype=np.uint8)
+    for quads, label in ((TEMPLATE_WINDOW_QUADS, PART_WINDOW), (TEMPLATE_LIGHT_QUADS, PART_LIGHT)):
+        for i, j in quads:
+            q = i * RING_SIZE + j
+            assert q < n_quads
+            part[[2 * q, 2 * q + 1]] = label  # _build_faces: two triangles per quad, in order
+    part[geometric == PART_WHEEL] = PART_WHEEL
+    return part
+
+
 def box_vehicle(
     length: float = 4.3, width: float = 1.75, height: float = 1.45, name: str = "box"
 ) -> VehicleModel:
@@ -143,13 +185,20 @@ def load_vehicle_library(folders) -> list[VehicleModel]:
     return models
 
 
-def template_vehicle_library(seed: int) -> list[VehicleModel]:
+def template_vehicle_library(seed: int, parts: str = "geometric") -> list[VehicleModel]:
     """Renderable template vehicles, one per exemplar of
     :func:`vehrecon_jax.shape.templates.template_exemplars` ``(seed)`` (36: the parametric
     generator's types). A template vehicle's mesh is the shape model's triangulated surface, so
-    its vertices *are* its keypoints (:func:`template_keypoints`); ``source`` is ''."""
+    its vertices *are* its keypoints (:func:`template_keypoints`); ``source`` is ''. ``parts``
+    (:data:`vehrecon_jax.synth.TEMPLATE_PARTS`): "geometric" labels the faces by
+    :func:`label_parts` (the default, what the shipped CNN was trained on), "topology" by
+    :func:`template_parts`."""
     from vehrecon_jax.shape.templates import template_exemplars
     from vehrecon_jax.shape.topology import FACES
+    from vehrecon_jax.synth import TEMPLATE_PARTS
+
+    if parts not in TEMPLATE_PARTS:
+        raise ValueError(f"template parts must be one of {TEMPLATE_PARTS}, got {parts!r}")
 
     keypoints, types = template_exemplars(seed)
     faces = np.asarray(FACES, dtype=np.int64)
@@ -162,7 +211,11 @@ def template_vehicle_library(seed: int) -> list[VehicleModel]:
                 fine_type=type_name,
                 vertices=vertices,
                 faces=faces,
-                part=label_parts(vertices, faces),
+                part=(
+                    template_parts(vertices)
+                    if parts == "topology"
+                    else label_parts(vertices, faces)
+                ),
                 source="",
             )
         )
