@@ -52,6 +52,11 @@ ASSETS = {
         "detector_appearance_verifier.md",
         "learned check of each stereo detection from its geometry and the CNN's heatmaps",
     ),
+    "detector_appearance_verifier_parts.json": AssetTerms(
+        NON_COMMERCIAL,
+        "detector_appearance_verifier.md",
+        "the appearance verifier learned again for cnn_narrow_scene_parts (opt-in)",
+    ),
     "detector_box_correction.json": AssetTerms(
         NON_COMMERCIAL,
         "detector_box_correction.md",
