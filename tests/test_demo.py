@@ -66,20 +66,25 @@ def test_vehicle_table_has_a_row_per_matched_vehicle():
     assert rows[1] == "| 000001 | 0 | - | - | 20.0 | 1.00 | 179.0 | nan |"
 
 
-def test_demo_scenes_with_red_tail_lights_are_the_same_scenes(tmp_path):
+@pytest.mark.parametrize(
+    "setting, value", [("light_layout", "front_rear"), ("template_parts", "topology")]
+)
+def test_demo_scenes_with_other_lights_or_parts_are_the_same_scenes(tmp_path, setting, value):
+    """Red tail lights or the template parts from the topology: the same labels (the same
+    scenes), other pixels, the setting recorded in synth.json."""
     import json
 
     default = make_demo_dataset(tmp_path / "a", frames=1, seed=3, min_vehicles=2, max_vehicles=2)
-    red = make_demo_dataset(
-        tmp_path / "b", frames=1, seed=3, min_vehicles=2, max_vehicles=2, light_layout="front_rear"
+    other = make_demo_dataset(
+        tmp_path / "b", frames=1, seed=3, min_vehicles=2, max_vehicles=2, **{setting: value}
     )
     assert (default / "label_2" / "000000.txt").read_text() == (
-        red / "label_2" / "000000.txt"
+        other / "label_2" / "000000.txt"
     ).read_text()
     assert (default / "image_2" / "000000.png").read_bytes() != (
-        red / "image_2" / "000000.png"
+        other / "image_2" / "000000.png"
     ).read_bytes()
-    assert json.loads((tmp_path / "b" / "synth.json").read_text())["light_layout"] == "front_rear"
+    assert json.loads((tmp_path / "b" / "synth.json").read_text())[setting] == value
 
 
 def test_demo_scenes_turned_round_label_the_same_places_facing_the_other_way(tmp_path):
@@ -99,19 +104,3 @@ def test_demo_scenes_turned_round_label_the_same_places_facing_the_other_way(tmp
         turn = (y.rotation_y - x.rotation_y) % (2 * np.pi)
         np.testing.assert_allclose(turn, np.pi, atol=0.02)
     assert json.loads((tmp_path / "b" / "synth.json").read_text())["turn_around"] is True
-
-
-def test_demo_scenes_with_topology_parts_are_the_same_scenes(tmp_path):
-    import json
-
-    default = make_demo_dataset(tmp_path / "a", frames=1, seed=3, min_vehicles=2, max_vehicles=2)
-    fixed = make_demo_dataset(
-        tmp_path / "b", frames=1, seed=3, min_vehicles=2, max_vehicles=2, template_parts="topology"
-    )
-    assert (default / "label_2" / "000000.txt").read_text() == (
-        fixed / "label_2" / "000000.txt"
-    ).read_text()
-    assert (default / "image_2" / "000000.png").read_bytes() != (
-        fixed / "image_2" / "000000.png"
-    ).read_bytes()
-    assert json.loads((tmp_path / "b" / "synth.json").read_text())["template_parts"] == "topology"
