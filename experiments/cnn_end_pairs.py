@@ -30,26 +30,23 @@ from pathlib import Path
 
 import numpy as np
 
-#: A view within this many degrees of the front (0) or the rear (180) is end-on.
-END_ON_DEG = 30.0
-#: Distance [m] beyond which an end-on view counts as far (as in cnn_on_scenes).
-FAR_M = 25.0
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from cnn_on_scenes import FAR_M  # noqa: E402
+from cnn_on_scenes import end_seen as end_seen_of  # noqa: E402
+
+from vehrecon_jax.cnn.metrics import angular_error  # noqa: E402
 
 
 def end_seen(viewpoint_deg) -> np.ndarray:
     """(N,) "front" / "rear" / "side" of true viewpoints in degrees (0: the front faces the
-    camera)."""
-    v = np.asarray(viewpoint_deg, dtype=np.float64) % 360.0
-    out = np.full(v.shape, "side", dtype=object)
-    out[np.minimum(v, 360.0 - v) < END_ON_DEG] = "front"
-    out[np.abs(v - 180.0) < END_ON_DEG] = "rear"
-    return out
+    camera): :func:`cnn_on_scenes.end_seen` of each."""
+    return np.array([end_seen_of(v) for v in np.ravel(viewpoint_deg)], dtype=object)
 
 
 def angular_difference_deg(a, b) -> np.ndarray:
     """|a - b| wrapped to [0, 180], angles in radians, result in degrees."""
-    d = np.degrees(np.asarray(a, np.float64) - np.asarray(b, np.float64)) % 360.0
-    return np.minimum(d, 360.0 - d)
+    return np.degrees(angular_error(np.asarray(a, np.float64), np.asarray(b, np.float64)))
 
 
 def pair_indices(plain: dict, turned: dict) -> tuple[np.ndarray, np.ndarray]:

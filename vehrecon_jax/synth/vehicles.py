@@ -126,16 +126,14 @@ def template_parts(vertices: np.ndarray) -> np.ndarray:
     topology.FACES` over the keypoints ``vertices`` (K, 3) in V: glass and lights from the
     topology (:data:`TEMPLATE_WINDOW_QUADS`, :data:`TEMPLATE_LIGHT_QUADS`), wheels and underbody
     by :func:`label_parts`' geometric rule, body elsewhere."""
-    from vehrecon_jax.shape.topology import FACES, N_STATIONS, RING_SIZE
+    from vehrecon_jax.shape.topology import FACES, RING_SIZE
 
     faces = np.asarray(FACES, dtype=np.int64)
-    n_quads = (N_STATIONS - 1) * RING_SIZE
     geometric = label_parts(vertices, faces)
     part = np.full(len(faces), PART_BODY, dtype=np.uint8)
     for quads, label in ((TEMPLATE_WINDOW_QUADS, PART_WINDOW), (TEMPLATE_LIGHT_QUADS, PART_LIGHT)):
         for i, j in quads:
             q = i * RING_SIZE + j
-            assert q < n_quads
             part[[2 * q, 2 * q + 1]] = label  # _build_faces: two triangles per quad, in order
     part[geometric == PART_WHEEL] = PART_WHEEL
     return part
